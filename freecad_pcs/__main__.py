@@ -1,0 +1,5 @@
+import sys
+
+from freecad_pcs.cli import main
+
+sys.exit(main())

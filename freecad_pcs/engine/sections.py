@@ -1,0 +1,427 @@
+"""Prominent cross-sections (PCS): the sectional Gauss map iteration (paper Sec. 4.1, Alg. 1).
+
+For each seed vertex ``p`` two start planes are tried, with normals ``Kmax x N`` and
+``Kmin x N``. Each is iterated:
+
+1. slice the mesh with the plane through ``p``; keep the connected chain of crossing points
+   through the seed (:class:`SlicingIndex` makes one slice cost what the plane's intersection
+   costs, not the whole mesh);
+2. interpolate the (ring-smoothed) vertex normals at the crossing points;
+3. cut the chain where the surface stops being the same sweep: where the normal leaves the
+   section's Gauss-map circle (its angle to the plane changes by more than ``dev_tol``) or jumps
+   by more than ``jump_tol`` between neighbours: what is left is a full (closed) or partial PCS;
+4. fit a plane to the normals on the Gauss map (through the origin for a great circle, centred
+   for a small circle, chosen by the spread); its normal is the new sweep direction;
+5. stop when the direction moves less than ``tol_deg``; keep the best iterate.
+
+The start plane whose result has the lower Gauss-map fit residual wins (paper); when both are
+exact (a clean box or a capped cylinder can be cut cleanly in two directions), the shorter
+section wins, which is the cross-section of an elongated body.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from freecad_pcs.engine.meshprep import MeshModel
+from freecad_pcs.engine.types import Section
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class SectionParams:
+    """Parameters of the PCS stage (all recorded in result.json)."""
+
+    max_iterations: int = 20
+    tol_deg: float = 0.5
+    dev_tol_deg: float = 15.0
+    jump_tol_deg: float = 60.0
+    min_points: int = 6
+    min_spread: float = 0.01
+    tie_error: float = 2e-4
+    cell_edges: float = 3.0
+    patience: int = 4
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+class SlicingIndex:
+    """Faces bucketed in a uniform grid of cells, so a plane only touches the cells it crosses.
+
+    Each face goes into the cell of its centroid; a face can only cross a plane if its cell
+    centre lies within ``margin`` (half the cell diagonal plus the largest centroid-to-vertex
+    distance) of it. The cells a plane selects hold the faces along its intersection curve, so
+    the cost of a slice grows with the length of the intersection, not with the mesh size.
+    """
+
+    def __init__(self, model: MeshModel, cell_edges: float = 4.0):
+        v, f = model.vertices, model.faces
+        self.vertices = v
+        self.faces = f
+        self.normals = model.smooth_normals
+        self.face_edges = model.face_edges
+        cent = v[f].mean(axis=1)
+        rmax = float(np.linalg.norm(v[f] - cent[:, None, :], axis=2).max())
+        size = max(cell_edges * model.mean_edge_length, 1e-12)
+        lo = v.min(axis=0) - 1e-9
+        key = np.floor((cent - lo) / size).astype(np.int64)
+        dims = key.max(axis=0) + 1
+        flat = (key[:, 0] * dims[1] + key[:, 1]) * dims[2] + key[:, 2]
+        ucell, inv = np.unique(flat, return_inverse=True)
+        inv = inv.reshape(-1)
+        order = np.argsort(inv, kind="stable")
+        self.cell_faces = order
+        counts = np.bincount(inv, minlength=len(ucell))
+        self.cell_ptr = np.concatenate([[0], np.cumsum(counts)])
+        kz = ucell % dims[2]
+        ky = (ucell // dims[2]) % dims[1]
+        kx = ucell // (dims[1] * dims[2])
+        self.cell_centers = lo + (np.stack([kx, ky, kz], axis=1) + 0.5) * size
+        # per-face centroid and radius for a cheap second filter
+        self.face_centroids = cent
+        self.face_radius = np.linalg.norm(v[f] - cent[:, None, :], axis=2).max(axis=1) * (1 + 1e-9)
+        self.margin = 0.5 * np.sqrt(3.0) * size + rmax + 1e-9 * model.bbox_diagonal
+        self.cell_size = size
+
+    def candidate_faces(self, p: np.ndarray, n: np.ndarray) -> np.ndarray:
+        """Faces that may cross the plane (p, n), (m,) int."""
+        dc = (self.cell_centers - p) @ n
+        sel = np.flatnonzero(np.abs(dc) <= self.margin)
+        if len(sel) == 0:
+            return np.zeros(0, dtype=np.int64)
+        starts = self.cell_ptr[sel]
+        counts = self.cell_ptr[sel + 1] - starts
+        total = int(counts.sum())
+        offs = np.repeat(starts - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
+        return self.cell_faces[offs + np.arange(total)]
+
+
+# lookup for crossing patterns c01 + 2*c12 + 4*c20 -> the two crossed face-edge slots
+_SLOT_A = np.array([-1, -1, -1, 0, -1, 2, 1, -1])
+_SLOT_B = np.array([-1, -1, -1, 1, -1, 0, 2, -1])
+
+
+def _follow(nxt: list, start: int, limit: int):
+    """Nodes after ``start`` along a successor list; returns (nodes, came back to start)."""
+    out = []
+    cur = nxt[start]
+    while cur != -1 and cur != start and len(out) < limit:
+        out.append(cur)
+        cur = nxt[cur]
+    return out, cur == start
+
+
+def slice_chain(index: SlicingIndex, p: np.ndarray, n: np.ndarray):
+    """The connected chain of plane/mesh crossing points through the point nearest ``p``.
+
+    Returns
+    -------
+    points : (k, 3) float, ordered along the chain
+    normals : (k, 3) float, unit interpolated vertex normals
+    edges : (k,) int, the crossed mesh edge of each point
+    start : int, position of the point nearest ``p`` in the chain
+    closed : bool, True when the chain is a cycle
+    Returns None when the plane crosses nothing.
+    """
+    faces = index.candidate_faces(p, n)
+    if len(faces) == 0:
+        return None
+    pn = float(p @ n)
+    dcen = index.face_centroids[faces] @ n - pn
+    faces = faces[np.abs(dcen) <= index.face_radius[faces]]
+    if len(faces) == 0:
+        return None
+    fv = index.faces[faces]
+    tri = index.vertices[fv]  # (m,3,3)
+    d = tri @ n - pn
+    s = d >= 0.0
+    c01 = s[:, 0] != s[:, 1]
+    c12 = s[:, 1] != s[:, 2]
+    c20 = s[:, 2] != s[:, 0]
+    code = c01.astype(np.int64) + 2 * c12 + 4 * c20
+    cf = np.flatnonzero(code)
+    if len(cf) == 0:
+        return None
+    code = code[cf]
+    sa = _SLOT_A[code]
+    sb = _SLOT_B[code]
+    slots = np.stack([sa, sb], axis=1)  # (m',2)
+    rows = cf[:, None]
+    ge = index.face_edges[faces[cf]][np.arange(len(cf))[:, None], slots]  # (m',2) edge ids
+    a = slots
+    b = (slots + 1) % 3
+    da = d[rows, a]
+    db = d[rows, b]
+    t = da / (da - db)
+    va = tri[rows, a]
+    vb = tri[rows, b]
+    pts = va + t[..., None] * (vb - va)
+    na = index.normals[fv[rows, a]]
+    nb = index.normals[fv[rows, b]]
+    nrm = na + t[..., None] * (nb - na)
+    uedge, first, inv = np.unique(ge.ravel(), return_index=True, return_inverse=True)
+    inv = inv.reshape(-1, 2)
+    npts = pts.reshape(-1, 3)[first]
+    nnrm = nrm.reshape(-1, 3)[first]
+    nn = len(uedge)
+    # Faces are consistently wound, so in every crossed face one crossed edge goes from the
+    # positive to the negative side ("exit") and the other back ("entry"); linking entry ->
+    # exit gives one successor per node, consistent across faces: the chain is a path or cycle.
+    exit_a = s[cf, sa] & ~s[cf, (sa + 1) % 3]
+    ent = np.where(exit_a, inv[:, 1], inv[:, 0])
+    ext = np.where(exit_a, inv[:, 0], inv[:, 1])
+    succ = np.full(nn, -1, dtype=np.int64)
+    pred = np.full(nn, -1, dtype=np.int64)
+    succ[ent] = ext
+    pred[ext] = ent
+    start = int(np.argmin(((npts - p) ** 2).sum(axis=1)))
+    side1, closed = _follow(succ.tolist(), start, nn)
+    if closed:
+        chain = [start] + side1
+        pos = 0
+    else:
+        side2, _ = _follow(pred.tolist(), start, nn)
+        chain = side2[::-1] + [start] + side1
+        pos = len(side2)
+    idx = np.asarray(chain, dtype=np.int64)
+    nr = nnrm[idx]
+    nr /= np.maximum(np.linalg.norm(nr, axis=1), 1e-300)[:, None]
+    return npts[idx], nr, uedge[idx], pos, closed
+
+
+def _cut_chain(points, normals, start, closed, n, dev_tol, jump_tol):
+    """Keep the part of the chain around ``start`` that stays on one Gauss-map circle.
+
+    Returns (points, normals, start, closed, cut) for the kept part.
+    """
+    k = len(points)
+    dev = np.arcsin(np.clip(normals @ n, -1.0, 1.0))
+    if closed:
+        win = (start + np.arange(-2, 3)) % k
+    else:
+        win = np.arange(max(0, start - 2), min(k, start + 3))
+    ref = float(np.sort(dev[win])[len(win) // 2])
+    bad = np.abs(dev - ref) > dev_tol
+    cosj = np.einsum("ij,ij->i", normals[:-1], normals[1:])
+    jump = cosj < np.cos(jump_tol)  # jump between i and i+1
+    if closed:
+        cosw = float(normals[-1] @ normals[0])
+        jump = np.append(jump, cosw < np.cos(jump_tol))
+        # blocked[i]: cannot step i -> i+1 (mod k)
+        blocked = jump | np.roll(bad, -1)
+        if not blocked.any() and not bad.any():
+            return points, normals, start, True, False
+        r = (np.arange(k) + start) % k  # r[0] = start
+        bl = blocked[r]  # bl[i]: step r[i] -> r[i+1] blocked
+        fstop = np.flatnonzero(bl)
+        f = int(fstop[0])  # last forward position reachable from start
+        # backward from position 0 to k-1, k-2, ...: step r[i] -> r[i-1] is blocked when bl[i-1]
+        # positions k-1 .. f+1 reachable backwards while bl[i] is False for i = k-1, k-2, ...
+        tail = bl[f + 1:][::-1]  # bl[k-1], bl[k-2], ..., bl[f+1]
+        tb = np.flatnonzero(tail)
+        nback = int(tb[0]) if len(tb) else len(tail)
+        if nback:
+            order = np.concatenate([r[k - nback:], r[: f + 1]])
+        else:
+            order = r[: f + 1]
+        return points[order], normals[order], nback, False, True
+    blocked = jump | bad[1:]  # step i -> i+1
+    blocked_back = jump | bad[:-1]  # step i+1 -> i
+    fwd = np.flatnonzero(blocked[start:])
+    end = start + int(fwd[0]) if len(fwd) else k - 1
+    bwd = np.flatnonzero(blocked_back[:start][::-1])
+    beg = start - int(bwd[0]) if len(bwd) else 0
+    cut = beg > 0 or end < k - 1
+    return points[beg:end + 1], normals[beg:end + 1], start - beg, False, cut
+
+
+def _segment_weights(points, closed):
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    w = np.zeros(len(points))
+    w[:-1] += 0.5 * seg
+    w[1:] += 0.5 * seg
+    if closed and len(points) > 2:
+        last = float(np.linalg.norm(points[0] - points[-1]))
+        w[0] += 0.5 * last
+        w[-1] += 0.5 * last
+    return w
+
+
+def gauss_fit(normals: np.ndarray, weights: np.ndarray, current_n: np.ndarray):
+    """Fit the plane of the section's normals on the Gauss map.
+
+    Returns
+    -------
+    n_new : (3,) float, unit, oriented like ``current_n``
+    error : float, weighted mean squared distance of the normals to the fitted plane
+    spread : float, second eigenvalue (how much direction evidence the normals carry)
+    centred : bool, whether the small-circle (centred) fit was used
+    """
+    w = weights / max(float(weights.sum()), 1e-300)
+    s = (normals * w[:, None]).T @ normals
+    mu = w @ normals
+    c = s - np.outer(mu, mu)
+    ce, cv = np.linalg.eigh(c)
+    tr = max(float(ce.sum()), 1e-300)
+    if ce[1] > 0.05 * tr and float(mu @ mu) > 1e-6:
+        evals, evecs, centred = ce, cv, True
+    else:
+        evals, evecs = np.linalg.eigh(s)
+        centred = False
+    spread = float(max(evals[1], 0.0))
+    if spread < 1e-6:
+        # all normals (nearly) identical: no evidence, keep the plane but make it contain them
+        m = evecs[:, 2]
+        nn = current_n - (current_n @ m) * m
+        ln = np.linalg.norm(nn)
+        n_new = nn / ln if ln > 1e-12 else current_n
+        return n_new, float(max(evals[0], 0.0)), spread, centred
+    n_new = evecs[:, 0]
+    if n_new @ current_n < 0:
+        n_new = -n_new
+    return n_new, float(max(evals[0], 0.0)), spread, centred
+
+
+@dataclass
+class _Iterate:
+    n: np.ndarray
+    points: np.ndarray
+    normals: np.ndarray
+    closed: bool
+    error: float
+    spread: float
+    iterations: int
+    length: float
+
+
+def _score(it: _Iterate) -> float:
+    return (it.error + 1e-9) / (it.spread + 1e-9)
+
+
+def iterate_plane(index: SlicingIndex, p: np.ndarray, n0: np.ndarray,
+                  params: SectionParams, known: _Iterate | None = None) -> _Iterate | None:
+    """Run the sectional Gauss map iteration from one start plane.
+
+    ``known`` is the other start plane's result: once this run reaches the same plane it would
+    repeat the same iterations, so it stops and returns ``known``.
+    """
+    n = n0 / np.linalg.norm(n0)
+    best = None
+    dev_tol = np.radians(params.dev_tol_deg)
+    jump_tol = np.radians(params.jump_tol_deg)
+    cos_tol = np.cos(np.radians(params.tol_deg))
+    seen = []
+    since_best = 0
+    for it in range(1, params.max_iterations + 1):
+        res = slice_chain(index, p, n)
+        if res is None:
+            break
+        pts, nrm, _edges, start, closed = res
+        pts, nrm, start, closed, _cut = _cut_chain(pts, nrm, start, closed, n, dev_tol, jump_tol)
+        if len(pts) < params.min_points:
+            break
+        w = _segment_weights(pts, closed)
+        if w.sum() <= 0:
+            break
+        n_new, _err_fit, spread, centred = gauss_fit(nrm, w, n)
+        # residual of the normals about the *cutting* plane: the section returned is the one
+        # cut by n, so it is judged against n (the fitted n_new would flatter a tilted cut)
+        wn = w / w.sum()
+        dots = nrm @ n
+        if centred:
+            err = float(wn @ (dots - wn @ dots) ** 2)
+        else:
+            err = float(wn @ dots ** 2)
+        cur = _Iterate(n=n, points=pts, normals=nrm, closed=closed, error=err, spread=spread,
+                       iterations=it, length=float(w.sum()))
+        if best is None or _score(cur) < _score(best):
+            best = cur
+            since_best = 0
+        else:
+            since_best += 1
+        if float(n_new @ n) >= cos_tol:
+            break
+        # a cycle (n_new repeats an earlier plane) or no progress for a while: stop
+        seen.append(n)
+        if since_best >= params.patience or any(
+                abs(float(n_new @ q)) >= cos_tol for q in seen[:-1]):
+            break
+        if known is not None and abs(float(n_new @ known.n)) >= cos_tol:
+            return known if _score(known) <= _score(best) else best
+        n = n_new
+    return best
+
+
+def _choose(a: _Iterate | None, b: _Iterate | None, params: SectionParams):
+    if a is None:
+        return b, "kmin"
+    if b is None:
+        return a, "kmax"
+    va, vb = a.spread >= params.min_spread, b.spread >= params.min_spread
+    if va and vb and a.error < params.tie_error and b.error < params.tie_error:
+        return (a, "kmax") if a.length <= b.length else (b, "kmin")
+    if va != vb:
+        return (a, "kmax") if va else (b, "kmin")
+    return (a, "kmax") if _score(a) <= _score(b) else (b, "kmin")
+
+
+def _dedupe(points, normals, eps):
+    keep = np.ones(len(points), dtype=bool)
+    keep[1:] = np.linalg.norm(np.diff(points, axis=0), axis=1) > eps
+    return points[keep], normals[keep]
+
+
+def compute_section(index: SlicingIndex, model: MeshModel, seed: int,
+                    params: SectionParams, section_id: int = 0) -> Section | None:
+    """The PCS of one seed vertex, or None when neither start plane gives a section."""
+    p = model.vertices[seed]
+    nrm = model.vertex_normals[seed]
+    n1 = np.cross(model.kmax[seed], nrm)
+    n2 = np.cross(model.kmin[seed], nrm)
+    a = iterate_plane(index, p, n1, params)
+    b = iterate_plane(index, p, n2, params, known=a)
+    best, which = _choose(a, b, params)
+    if best is None or best.spread < params.min_spread * 0.1:
+        return None
+    pts, nr = _dedupe(best.points, best.normals, 1e-9 * model.bbox_diagonal)
+    if len(pts) < 3:
+        return None
+    return Section(id=section_id, seed_vertex=int(seed), origin=p.copy(), normal=best.n.copy(),
+                   points=pts, normals=nr, closed=bool(best.closed),
+                   gauss_fit_error=float(best.error), iterations=int(best.iterations),
+                   start_plane=which)
+
+
+def compute_sections(model: MeshModel, seeds, params: SectionParams | None = None,
+                     progress=None, cancel=None) -> list[Section]:
+    """PCS for every seed (Algorithm 1). Seeds that give no section are skipped.
+
+    Parameters
+    ----------
+    progress : callable(done: int, total: int), optional
+    cancel : callable() -> bool, optional; checked every few seeds, raises ``Cancelled``.
+    """
+    from freecad_pcs.engine.types import Cancelled
+
+    params = params or SectionParams()
+    seeds = np.asarray(seeds, dtype=np.int64)
+    index = SlicingIndex(model, params.cell_edges)
+    out: list[Section] = []
+    t0 = time.perf_counter()
+    for k, s in enumerate(seeds.tolist()):
+        if cancel is not None and k % 16 == 0 and cancel():
+            raise Cancelled("cancelled during sections")
+        sec = compute_section(index, model, s, params, section_id=len(out))
+        if sec is not None:
+            out.append(sec)
+        if progress is not None and (k % 32 == 0 or k == len(seeds) - 1):
+            progress(k + 1, len(seeds))
+    log.info("%d sections from %d seeds in %.2f s", len(out), len(seeds),
+             time.perf_counter() - t0)
+    return out
