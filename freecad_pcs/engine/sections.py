@@ -44,8 +44,8 @@ class SectionParams:
     min_points: int = 6
     min_spread: float = 0.01
     tie_error: float = 2e-4
-    cell_edges: float = 3.0
-    patience: int = 4
+    cell_edges: float = 2.0
+    patience: int = 3
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -60,14 +60,13 @@ class SlicingIndex:
     the cost of a slice grows with the length of the intersection, not with the mesh size.
     """
 
-    def __init__(self, model: MeshModel, cell_edges: float = 4.0):
+    def __init__(self, model: MeshModel, cell_edges: float = 2.0):
         v, f = model.vertices, model.faces
         self.vertices = v
         self.faces = f
         self.normals = model.smooth_normals
         self.face_edges = model.face_edges
         cent = v[f].mean(axis=1)
-        rmax = float(np.linalg.norm(v[f] - cent[:, None, :], axis=2).max())
         size = max(cell_edges * model.mean_edge_length, 1e-12)
         lo = v.min(axis=0) - 1e-9
         key = np.floor((cent - lo) / size).astype(np.int64)
@@ -86,13 +85,20 @@ class SlicingIndex:
         # per-face centroid and radius for a cheap second filter
         self.face_centroids = cent
         self.face_radius = np.linalg.norm(v[f] - cent[:, None, :], axis=2).max(axis=1) * (1 + 1e-9)
-        self.margin = 0.5 * np.sqrt(3.0) * size + rmax + 1e-9 * model.bbox_diagonal
         self.cell_size = size
+        # per-cell reach: the farthest any of its faces extends from the cell centre
+        reach = np.linalg.norm(cent - self.cell_centers[inv], axis=1) + self.face_radius
+        self.cell_reach = np.zeros(len(ucell))
+        np.maximum.at(self.cell_reach, inv, reach)
+        self.cell_reach += 1e-9 * model.bbox_diagonal
+        self.margin = float(self.cell_reach.max())
+        # scratch array mapping a mesh edge to a local node (reused by every slice)
+        self._edge_slot = np.zeros(len(model.edges), dtype=np.int64)
 
     def candidate_faces(self, p: np.ndarray, n: np.ndarray) -> np.ndarray:
         """Faces that may cross the plane (p, n), (m,) int."""
         dc = (self.cell_centers - p) @ n
-        sel = np.flatnonzero(np.abs(dc) <= self.margin)
+        sel = np.flatnonzero(np.abs(dc) <= self.cell_reach)
         if len(sel) == 0:
             return np.zeros(0, dtype=np.int64)
         starts = self.cell_ptr[sel]
@@ -138,12 +144,11 @@ def slice_chain(index: SlicingIndex, p: np.ndarray, n: np.ndarray):
     if len(faces) == 0:
         return None
     fv = index.faces[faces]
-    tri = index.vertices[fv]  # (m,3,3)
-    d = tri @ n - pn
-    s = d >= 0.0
-    c01 = s[:, 0] != s[:, 1]
-    c12 = s[:, 1] != s[:, 2]
-    c20 = s[:, 2] != s[:, 0]
+    d = (index.vertices[fv] @ n) - pn  # (m,3)
+    sg = d >= 0.0
+    c01 = sg[:, 0] != sg[:, 1]
+    c12 = sg[:, 1] != sg[:, 2]
+    c20 = sg[:, 2] != sg[:, 0]
     code = c01.astype(np.int64) + 2 * c12 + 4 * c20
     cf = np.flatnonzero(code)
     if len(cf) == 0:
@@ -151,48 +156,55 @@ def slice_chain(index: SlicingIndex, p: np.ndarray, n: np.ndarray):
     code = code[cf]
     sa = _SLOT_A[code]
     sb = _SLOT_B[code]
-    slots = np.stack([sa, sb], axis=1)  # (m',2)
-    rows = cf[:, None]
-    ge = index.face_edges[faces[cf]][np.arange(len(cf))[:, None], slots]  # (m',2) edge ids
-    a = slots
-    b = (slots + 1) % 3
-    da = d[rows, a]
-    db = d[rows, b]
-    t = da / (da - db)
-    va = tri[rows, a]
-    vb = tri[rows, b]
-    pts = va + t[..., None] * (vb - va)
-    na = index.normals[fv[rows, a]]
-    nb = index.normals[fv[rows, b]]
-    nrm = na + t[..., None] * (nb - na)
-    uedge, first, inv = np.unique(ge.ravel(), return_index=True, return_inverse=True)
-    inv = inv.reshape(-1, 2)
-    npts = pts.reshape(-1, 3)[first]
-    nnrm = nrm.reshape(-1, 3)[first]
-    nn = len(uedge)
     # Faces are consistently wound, so in every crossed face one crossed edge goes from the
-    # positive to the negative side ("exit") and the other back ("entry"); linking entry ->
-    # exit gives one successor per node, consistent across faces: the chain is a path or cycle.
-    exit_a = s[cf, sa] & ~s[cf, (sa + 1) % 3]
-    ent = np.where(exit_a, inv[:, 1], inv[:, 0])
-    ext = np.where(exit_a, inv[:, 0], inv[:, 1])
-    succ = np.full(nn, -1, dtype=np.int64)
-    pred = np.full(nn, -1, dtype=np.int64)
-    succ[ent] = ext
-    pred[ext] = ent
-    start = int(np.argmin(((npts - p) ** 2).sum(axis=1)))
-    side1, closed = _follow(succ.tolist(), start, nn)
+    # positive to the negative side ("exit") and the other back ("entry"). The exit edge of a
+    # face is the entry edge of the next face along the chain, so faces link into paths/cycles.
+    exit_a = sg[cf, sa] & ~sg[cf, (sa + 1) % 3]
+    sx = np.where(exit_a, sa, sb)  # exit slot
+    se = np.where(exit_a, sb, sa)  # entry slot
+    fe = index.face_edges[faces[cf]]
+    rng = np.arange(len(cf))
+    ex_edge = fe[rng, sx]
+    en_edge = fe[rng, se]
+    m = len(cf)
+    scratch = index._edge_slot
+    scratch[en_edge] = rng
+    nxt = np.minimum(scratch[ex_edge], m - 1)
+    nxt = np.where(en_edge[nxt] == ex_edge, nxt, -1)
+    scratch[ex_edge] = rng
+    prv = np.minimum(scratch[en_edge], m - 1)
+    prv = np.where(ex_edge[prv] == en_edge, prv, -1)
+    cent = index.face_centroids[faces[cf]]
+    start = int(np.argmin(((cent - p) ** 2).sum(axis=1)))
+    side1, closed = _follow(nxt.tolist(), start, m)
     if closed:
-        chain = [start] + side1
+        order = np.asarray([start] + side1, dtype=np.int64)
         pos = 0
     else:
-        side2, _ = _follow(pred.tolist(), start, nn)
-        chain = side2[::-1] + [start] + side1
+        side2, _ = _follow(prv.tolist(), start, m)
+        order = np.asarray(side2[::-1] + [start] + side1, dtype=np.int64)
         pos = len(side2)
-    idx = np.asarray(chain, dtype=np.int64)
-    nr = nnrm[idx]
+    # geometry only for the chain: the exit point of each face (plus the first entry if open)
+    rows = cf[order]
+    slots = sx[order]
+    edges = ex_edge[order]
+    if not closed:
+        rows = np.concatenate([rows[:1], rows])
+        slots = np.concatenate([se[order[:1]], slots])
+        edges = np.concatenate([en_edge[order[:1]], edges])
+        pos += 1
+    sb2 = (slots + 1) % 3
+    va = fv[rows, slots]
+    vb = fv[rows, sb2]
+    da = d[rows, slots]
+    db = d[rows, sb2]
+    t = (da / (da - db))[:, None]
+    pa = index.vertices[va]
+    pts = pa + t * (index.vertices[vb] - pa)
+    na = index.normals[va]
+    nr = na + t * (index.normals[vb] - na)
     nr /= np.maximum(np.linalg.norm(nr, axis=1), 1e-300)[:, None]
-    return npts[idx], nr, uedge[idx], pos, closed
+    return pts, nr, edges, pos, closed
 
 
 def _cut_chain(points, normals, start, closed, n, dev_tol, jump_tol):
@@ -212,9 +224,9 @@ def _cut_chain(points, normals, start, closed, n, dev_tol, jump_tol):
     jump = cosj < np.cos(jump_tol)  # jump between i and i+1
     if closed:
         cosw = float(normals[-1] @ normals[0])
-        jump = np.append(jump, cosw < np.cos(jump_tol))
+        jump = np.concatenate((jump, [cosw < np.cos(jump_tol)]))
         # blocked[i]: cannot step i -> i+1 (mod k)
-        blocked = jump | np.roll(bad, -1)
+        blocked = jump | np.concatenate((bad[1:], bad[:1]))
         if not blocked.any() and not bad.any():
             return points, normals, start, True, False
         r = (np.arange(k) + start) % k  # r[0] = start
