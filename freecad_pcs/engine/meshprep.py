@@ -144,6 +144,8 @@ def load_mesh_arrays(path: str) -> tuple[np.ndarray, np.ndarray]:
     faces = getattr(loaded, "faces", None)
     if verts is None or faces is None:
         raise MeshError(f"{path} holds no triangle mesh (got {type(loaded).__name__})")
+    if len(faces) == 0:
+        raise MeshError(f"{path} holds no triangle faces (a point cloud is not a mesh)")
     return np.asarray(verts, dtype=np.float64), np.asarray(faces, dtype=np.int64)
 
 

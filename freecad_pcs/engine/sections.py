@@ -39,7 +39,7 @@ class SectionParams:
 
     max_iterations: int = 20
     tol_deg: float = 0.5
-    dev_tol_deg: float = 15.0
+    dev_tol_deg: float = 10.0
     jump_tol_deg: float = 60.0
     min_points: int = 6
     min_spread: float = 0.01
@@ -207,7 +207,8 @@ def slice_chain(index: SlicingIndex, p: np.ndarray, n: np.ndarray):
     return pts, nr, edges, pos, closed
 
 
-def _cut_chain(points, normals, start, closed, n, dev_tol, jump_tol):
+def _cut_chain(points, normals, start, closed, n, dev_tol, jump_tol,
+               crease_step=np.radians(3.0), crease_turn=np.radians(20.0)):
     """Keep the part of the chain around ``start`` that stays on one Gauss-map circle.
 
     Returns (points, normals, start, closed, cut) for the kept part.
@@ -222,9 +223,35 @@ def _cut_chain(points, normals, start, closed, n, dev_tol, jump_tol):
     bad = np.abs(dev - ref) > dev_tol
     cosj = np.einsum("ij,ij->i", normals[:-1], normals[1:])
     jump = cosj < np.cos(jump_tol)  # jump between i and i+1
+    # a crease where the angle to the plane steps: the normal turns sharply across a few points
+    # and the mean angle to the plane differs on the two sides (another sweep begins; a box
+    # corner turns as sharply but keeps the angle, so it stays one section)
+    if k >= 8:
+        w = 3
+        if closed:
+            dv = np.concatenate([dev[-w:], dev, dev[:w + 1]])
+            nv = np.concatenate([normals[-w:], normals, normals[:w + 1]])
+        else:
+            dv = np.concatenate([np.repeat(dev[:1], w), dev, np.repeat(dev[-1:], w + 1)])
+            nv = np.concatenate([np.repeat(normals[:1], w, 0), normals,
+                                 np.repeat(normals[-1:], w + 1, 0)])
+        cs = np.concatenate([[0.0], np.cumsum(dv)])
+        # boundary between i and i+1 (i = 0..k-1): left window dev[i-w+1..i], right [i+1..i+w]
+        i = np.arange(k)
+        left = (cs[i + w + 1] - cs[i + 1]) / w
+        right = (cs[i + 2 * w + 1] - cs[i + w + 1]) / w
+        turn = np.einsum("ij,ij->i", nv[i + 1], nv[i + 2 * w])
+        # the step must also stand out of the point-to-point jitter of the angle (scan noise)
+        jitter = 1.4826 * float(np.median(np.abs(np.diff(dev)))) / np.sqrt(2.0)
+        step_tol = max(crease_step, 4.0 * np.sqrt(2.0 / w) * jitter)
+        crease = (np.abs(right - left) > step_tol) & (turn < np.cos(crease_turn))
+    else:
+        crease = np.zeros(k, dtype=bool)
+    if not closed:
+        jump = jump | crease[:-1]
     if closed:
         cosw = float(normals[-1] @ normals[0])
-        jump = np.concatenate((jump, [cosw < np.cos(jump_tol)]))
+        jump = np.concatenate((jump, [cosw < np.cos(jump_tol)])) | crease
         # blocked[i]: cannot step i -> i+1 (mod k)
         blocked = jump | np.concatenate((bad[1:], bad[:1]))
         if not blocked.any() and not bad.any():
@@ -344,12 +371,7 @@ def iterate_plane(index: SlicingIndex, p: np.ndarray, n0: np.ndarray,
         n_new, _err_fit, spread, centred = gauss_fit(nrm, w, n)
         # residual of the normals about the *cutting* plane: the section returned is the one
         # cut by n, so it is judged against n (the fitted n_new would flatter a tilted cut)
-        wn = w / w.sum()
-        dots = nrm @ n
-        if centred:
-            err = float(wn @ (dots - wn @ dots) ** 2)
-        else:
-            err = float(wn @ dots ** 2)
+        err = _cut_error(nrm, w, n, centred)
         cur = _Iterate(n=n, points=pts, normals=nrm, closed=closed, error=err, spread=spread,
                        iterations=it, length=float(w.sum()))
         if best is None or _score(cur) < _score(best):
@@ -358,6 +380,11 @@ def iterate_plane(index: SlicingIndex, p: np.ndarray, n0: np.ndarray,
         else:
             since_best += 1
         if float(n_new @ n) >= cos_tol:
+            if best is cur and float(n_new @ n) < np.cos(np.radians(0.05)):
+                # polish: one more slice at the fixed point, kept unless clearly worse
+                pol = _polish(index, p, n_new, params, dev_tol, jump_tol, it + 1)
+                if pol is not None and _score(pol) <= 1.5 * _score(best) + 1e-9:
+                    best = pol
             break
         # a cycle (n_new repeats an earlier plane) or no progress for a while: stop
         seen.append(n)
@@ -368,6 +395,31 @@ def iterate_plane(index: SlicingIndex, p: np.ndarray, n0: np.ndarray,
             return known if _score(known) <= _score(best) else best
         n = n_new
     return best
+
+
+def _polish(index, p, n, params, dev_tol, jump_tol, it):
+    res = slice_chain(index, p, n)
+    if res is None:
+        return None
+    pts, nrm, _edges, start, closed = res
+    pts, nrm, start, closed, _cut = _cut_chain(pts, nrm, start, closed, n, dev_tol, jump_tol)
+    if len(pts) < params.min_points:
+        return None
+    w = _segment_weights(pts, closed)
+    if w.sum() <= 0:
+        return None
+    _n_new, _e, spread, centred = gauss_fit(nrm, w, n)
+    return _Iterate(n=n, points=pts, normals=nrm, closed=closed,
+                    error=_cut_error(nrm, w, n, centred), spread=spread, iterations=it,
+                    length=float(w.sum()))
+
+
+def _cut_error(nrm, w, n, centred):
+    wn = w / w.sum()
+    dots = nrm @ n
+    if centred:
+        return float(wn @ (dots - wn @ dots) ** 2)
+    return float(wn @ dots ** 2)
 
 
 def _choose(a: _Iterate | None, b: _Iterate | None, params: SectionParams):

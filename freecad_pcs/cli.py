@@ -1,0 +1,203 @@
+"""Command line: ``python -m freecad_pcs {sections,analyze,reconstruct,demo} ...``.
+
+Exit status: 0 success, 2 bad input (one-line reason on stderr, no traceback), 1 internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+import time
+
+EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class BadInput(Exception):
+    """A user error: reported in one line, exit status 2."""
+
+
+def _positive_int(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1: {v}")
+    return v
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse would exit with status 2 anyway; keep it one line
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        sys.exit(EXIT_BAD_INPUT)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="freecad-pcs", description="Mesh to sweep features by prominent "
+                "cross-sections (PCS), LLE and adaptive affinity propagation.")
+    p.add_argument("-v", "--verbose", action="store_true", help="log each stage")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    s = sub.add_parser("sections", help="the PCS stage alone")
+    s.add_argument("mesh", help="STL, OBJ, PLY or OFF file")
+    s.add_argument("--out", default="sections.json", help="JSON output (default sections.json)")
+    s.add_argument("--plot", help="PNG of the mesh with its sections")
+    s.add_argument("--seeds", type=_positive_int, default=500, help="number of seeds (500)")
+    s.add_argument("--random-seed", type=int, default=0, help="random seed (0)")
+
+    a = sub.add_parser("analyze", help="the whole engine: sections to sweep sets")
+    a.add_argument("mesh")
+    a.add_argument("--out", default="result.json")
+    a.add_argument("--plot", help="PNG of the sets")
+    a.add_argument("--seeds", type=_positive_int, default=500)
+    a.add_argument("--neighbors", type=_positive_int, default=10, help="K of the k-NN (10)")
+    a.add_argument("--dim", type=_positive_int, default=5, help="embedding dimension (5)")
+    a.add_argument("--outlier-threshold", type=float, default=None,
+                   help="neighbourhood frequency threshold (default 0.4 * K)")
+    a.add_argument("--random-seed", type=int, default=0)
+    a.add_argument("--quiet", action="store_true", help="no summary line")
+
+    r = sub.add_parser("reconstruct", help="analyse and build FreeCAD features (needs FreeCAD)")
+    r.add_argument("mesh")
+    r.add_argument("--out", required=True, help="output .FCStd")
+    r.add_argument("--step", help="also export a STEP file")
+    r.add_argument("--report", help="report.json")
+    r.add_argument("--seeds", type=_positive_int, default=500)
+    r.add_argument("--random-seed", type=int, default=0)
+
+    d = sub.add_parser("demo", help="the whole job on a built-in sample part")
+    d.add_argument("--out", default="demo-out", help="output folder (demo-out)")
+    d.add_argument("--sample", default="tee", help="sample part name (tee)")
+    d.add_argument("--seeds", type=_positive_int, default=400)
+    return p
+
+
+def _check_mesh_arg(path):
+    if not os.path.exists(path):
+        raise BadInput(f"mesh file not found: {path}")
+
+
+def _check_out(path):
+    d = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(d):
+        raise BadInput(f"output folder does not exist: {d}")
+
+
+def cmd_sections(args) -> int:
+    from freecad_pcs.engine import meshprep
+    from freecad_pcs.engine.resultio import PcsResult
+    from freecad_pcs.engine.sections import SectionParams, compute_sections
+    from freecad_pcs.engine.seeds import select_seeds
+
+    _check_mesh_arg(args.mesh)
+    _check_out(args.out)
+    timings = {}
+    t0 = time.perf_counter()
+    v, f = meshprep.load_mesh_arrays(args.mesh)
+    timings["load"] = time.perf_counter() - t0
+    t = time.perf_counter()
+    model = meshprep.prepare_arrays(v, f, path=args.mesh)
+    timings["curvature"] = time.perf_counter() - t
+    t = time.perf_counter()
+    seeds = select_seeds(model, args.seeds, args.random_seed)
+    timings["seeds"] = time.perf_counter() - t
+    t = time.perf_counter()
+    sp = SectionParams()
+    sections = compute_sections(model, seeds, sp)
+    timings["sections"] = time.perf_counter() - t
+    timings["total"] = time.perf_counter() - t0
+    params = {"n_seeds": args.seeds, "random_state": args.random_seed,
+              "sections": sp.as_dict()}
+    res = PcsResult(mesh=model.info(), params=params, sections=sections, timings=timings,
+                    summary={"seeds": int(len(seeds)), "sections": len(sections),
+                             "full": int(sum(s.closed for s in sections))})
+    res.to_json(args.out)
+    if args.plot:
+        from freecad_pcs.engine.plot import plot_pcs
+
+        plot_pcs(model, sections, args.plot, title=f"{os.path.basename(args.mesh)}: "
+                 f"{len(sections)} PCS")
+    nf = res.summary["full"]
+    print(f"{os.path.basename(args.mesh)}: {len(sections)} sections ({nf} full, "
+          f"{len(sections) - nf} partial) from {len(seeds)} seeds in "
+          f"{timings['sections']:.2f} s -> {args.out}")
+    return EXIT_OK
+
+
+def run_analysis(mesh, out, plot=None, seeds=500, neighbors=10, dim=5, outlier_threshold=None,
+                 random_seed=0, title=None):
+    from freecad_pcs.engine.pipeline import AnalysisParams, analyze_mesh
+
+    params = AnalysisParams(n_seeds=seeds, neighbors=neighbors, dim=dim,
+                            outlier_threshold=outlier_threshold, random_state=random_seed)
+    result, model = analyze_mesh(mesh, params)
+    if out:
+        result.to_json(out)
+    if plot:
+        from freecad_pcs.engine.plot import plot_sets
+
+        plot_sets(model, result, plot, title=title or (
+            f"{os.path.basename(str(mesh))}: {len(result.sets)} sets"))
+    return result, model
+
+
+def cmd_analyze(args) -> int:
+    _check_mesh_arg(args.mesh)
+    _check_out(args.out)
+    result, _ = run_analysis(args.mesh, args.out, args.plot, args.seeds, args.neighbors,
+                             args.dim, args.outlier_threshold, args.random_seed)
+    if not args.quiet:
+        s = result.summary
+        kinds = {}
+        for st in result.sets:
+            kinds[st["kind"]] = kinds.get(st["kind"], 0) + 1
+        ktxt = ", ".join(f"{v} {k}" for k, v in sorted(kinds.items()))
+        print(f"{os.path.basename(args.mesh)}: {s.get('sections', 0)} sections, "
+              f"{s.get('outliers', 0)} outliers, {len(result.sets)} sets ({ktxt}) in "
+              f"{result.timings.get('total', 0):.2f} s -> {args.out}")
+    return EXIT_OK
+
+
+def cmd_reconstruct(args) -> int:
+    _check_mesh_arg(args.mesh)
+    _check_out(args.out)
+    from freecad_pcs import headless
+
+    return headless.run_reconstruct(args.mesh, args.out, step=args.step, report=args.report,
+                                    seeds=args.seeds, random_seed=args.random_seed)
+
+
+def cmd_demo(args) -> int:
+    from freecad_pcs import headless
+
+    return headless.run_demo(args.out, sample=args.sample, seeds=args.seeds)
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    from freecad_pcs.engine.types import MeshError
+
+    handlers = {"sections": cmd_sections, "analyze": cmd_analyze,
+                "reconstruct": cmd_reconstruct, "demo": cmd_demo}
+    try:
+        return handlers[args.command](args)
+    except (BadInput, MeshError) as exc:
+        sys.stderr.write(f"freecad-pcs: {exc}\n")
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        sys.stderr.write("freecad-pcs: interrupted\n")
+        return EXIT_INTERNAL
+    except Exception as exc:  # an internal error: say so in one line, log the rest
+        if args.verbose:
+            logging.exception("internal error")
+        sys.stderr.write(f"freecad-pcs: internal error: {type(exc).__name__}: {exc}\n")
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,263 @@
+"""Runs every engine stage in order, with progress, cancel and per-stage timings.
+
+    load -> curvature -> seeds -> sections -> similarity -> outliers -> embedding -> clustering
+    -> sweeps
+
+Returns one :class:`~freecad_pcs.engine.resultio.PcsResult`.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from freecad_pcs.engine import meshprep
+from freecad_pcs.engine.resultio import PcsResult
+from freecad_pcs.engine.sections import SectionParams, compute_sections
+from freecad_pcs.engine.seeds import select_seeds
+from freecad_pcs.engine.similarity import SimilarityParams, describe_sections, similarity_graph
+from freecad_pcs.engine.types import Cancelled
+
+log = logging.getLogger(__name__)
+
+STAGES = ("load", "curvature", "seeds", "sections", "similarity", "outliers", "embedding",
+          "clustering", "sweeps")
+
+
+@dataclass
+class AnalysisParams:
+    """Every parameter of a run; all of them are written to result.json."""
+
+    n_seeds: int = 500
+    random_state: int = 0
+    neighbors: int = 10
+    dim: int = 5
+    outlier_threshold: float | None = None  # default 0.4 * neighbors
+    lle_reg: float = 1e-3
+    max_edge: float | None = None
+    roi_faces: list | None = None
+    sections: SectionParams = field(default_factory=SectionParams)
+    similarity: SimilarityParams | None = None
+
+    def resolved_threshold(self) -> float:
+        if self.outlier_threshold is not None:
+            return float(self.outlier_threshold)
+        return 0.4 * self.neighbors
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["outlier_threshold"] = self.resolved_threshold()
+        d["similarity"] = self.similarity_params().as_dict()
+        d["sections"] = self.sections.as_dict()
+        if self.roi_faces is not None:
+            d["roi_faces"] = len(self.roi_faces)
+        return d
+
+    def similarity_params(self) -> SimilarityParams:
+        sp = self.similarity or SimilarityParams()
+        if sp.k != self.neighbors:
+            sp = SimilarityParams(**{**sp.as_dict(), "k": self.neighbors})
+        return sp
+
+
+class _Clock:
+    def __init__(self, progress, cancel):
+        self.timings = {}
+        self.progress = progress
+        self.cancel = cancel
+        self._t = None
+        self._name = None
+
+    def start(self, name):
+        if self.cancel is not None and self.cancel():
+            raise Cancelled(f"cancelled before {name}")
+        if self.progress is not None:
+            self.progress(name, STAGES.index(name) / len(STAGES), f"{name}...")
+        self._name = name
+        self._t = time.perf_counter()
+
+    def stop(self):
+        self.timings[self._name] = time.perf_counter() - self._t
+
+    def sub(self, name):
+        """Progress callback for inside a stage: (done, total)."""
+        base = STAGES.index(name) / len(STAGES)
+
+        def cb(done, total):
+            if self.progress is not None:
+                frac = base + (done / max(total, 1)) / len(STAGES)
+                self.progress(name, frac, f"{name} {done}/{total}")
+        return cb
+
+
+def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, cancel=None,
+                 path: str = "") -> tuple[PcsResult, meshprep.MeshModel]:
+    """Run the whole engine.
+
+    Parameters
+    ----------
+    mesh : str (a file path), ``trimesh.Trimesh``, ``(vertices, faces)`` or a MeshModel
+    progress : callable(stage: str, fraction: float, message: str), optional
+    cancel : callable() -> bool, optional; when it returns True the run raises ``Cancelled``
+
+    Returns
+    -------
+    result : PcsResult
+    model : MeshModel (the working mesh, for plots and the CAD layer)
+    """
+    params = params or AnalysisParams()
+    clock = _Clock(progress, cancel)
+    t_all = time.perf_counter()
+
+    clock.start("load")
+    if isinstance(mesh, meshprep.MeshModel):
+        model = mesh
+        clock.stop()
+        clock.timings["curvature"] = 0.0
+    else:
+        if isinstance(mesh, (str, bytes)) or hasattr(mesh, "__fspath__"):
+            path = str(mesh)
+            v, f = meshprep.load_mesh_arrays(path)
+        elif hasattr(mesh, "vertices") and hasattr(mesh, "faces"):
+            v, f = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+        else:
+            v, f = mesh
+        clock.stop()
+        clock.start("curvature")
+        model = meshprep.prepare_arrays(v, f, path=path, max_edge=params.max_edge)
+        clock.stop()
+
+    clock.start("seeds")
+    seeds = select_seeds(model, params.n_seeds, params.random_state, roi_faces=params.roi_faces)
+    clock.stop()
+
+    clock.start("sections")
+    sections = compute_sections(model, seeds, params.sections, progress=clock.sub("sections"),
+                                cancel=cancel)
+    clock.stop()
+    n = len(sections)
+    result = PcsResult(mesh=model.info(), params=params.as_dict(), sections=sections)
+    result.summary = {"seeds": int(len(seeds)), "sections": n,
+                      "full": int(sum(s.closed for s in sections))}
+    if n < 3:
+        result.summary["note"] = f"only {n} sections: nothing to cluster"
+        result.timings = {**clock.timings, "total": time.perf_counter() - t_all}
+        return result, model
+    sp = params.similarity_params()
+
+    clock.start("similarity")
+    desc = describe_sections(sections, sp.n_points)
+    graph = similarity_graph(sections, sp, desc)
+    clock.stop()
+
+    clock.start("outliers")
+    from freecad_pcs.engine.outliers import find_outliers
+
+    outlier = find_outliers(graph.neighbors, params.resolved_threshold())
+    keep = np.flatnonzero(~outlier)
+    if len(keep) < max(params.dim + 2, 4):  # too few left: keep everything rather than nothing
+        outlier[:] = False
+        keep = np.arange(n)
+    kept_sections = [sections[i] for i in keep]
+    graph_in = similarity_graph(kept_sections, sp, _subset(desc, keep))
+    clock.stop()
+    result.outlier = outlier
+
+    clock.start("embedding")
+    from freecad_pcs.engine.embedding import lle_from_vectors
+
+    emb = lle_from_vectors(graph_in.neighbors, graph_in.vectors,
+                           n_components=min(params.dim, len(keep) - 2), reg=params.lle_reg,
+                           random_state=params.random_state)
+    clock.stop()
+
+    clock.start("clustering")
+    from freecad_pcs.engine.clustering import AdaptiveAffinityPropagation
+
+    aap = AdaptiveAffinityPropagation(random_state=params.random_state)
+    aap.fit(emb.Y)
+    clock.stop()
+
+    labels_in = np.asarray(aap.labels_, dtype=np.int64)
+    # renumber sets by size (largest first), ties by first section: stable ids
+    labels = np.full(n, -1, dtype=np.int64)
+    mapping = _size_order(labels_in)
+    labels[keep] = [mapping.get(int(x), -1) for x in labels_in]
+    result.labels = labels
+    result.sets = build_sets(result, labels)
+    alts = []
+    for alt in getattr(aap, "alternatives_", []) or []:
+        lab = np.asarray(alt["labels"], dtype=np.int64)
+        full = np.full(n, -1, dtype=np.int64)
+        m = _size_order(lab)
+        full[keep] = [m.get(int(x), -1) for x in lab]
+        alts.append({"n_sets": int(alt["n_sets"]), "silhouette": float(alt["silhouette"]),
+                     "labels": full.tolist()})
+    result.alternatives = alts
+
+    clock.start("sweeps")
+    try:
+        from freecad_pcs.engine import sweeps
+    except ImportError:
+        sweeps = None
+    if sweeps is not None:
+        sweeps.describe_sets(result, model)
+    clock.stop()
+
+    result.summary.update({
+        "outliers": int(outlier.sum()),
+        "sets": len(result.sets),
+        "embedding_components": int(getattr(emb, "n_graph_components", 1)),
+        "clustering_converged": bool(getattr(aap, "converged_", True)),
+        "silhouette": float(getattr(aap, "silhouette_", float("nan"))),
+    })
+    result.timings = {**clock.timings, "total": time.perf_counter() - t_all}
+    if progress is not None:
+        progress("done", 1.0, "done")
+    return result, model
+
+
+def _subset(desc, keep):
+    from freecad_pcs.engine.similarity import SectionDescriptors
+
+    return SectionDescriptors(desc.centroids[keep], desc.normals[keep], desc.size[keep],
+                              desc.closed[keep], desc.z[keep], desc.fz[keep],
+                              desc.resampled[keep])
+
+
+def _size_order(labels) -> dict:
+    labels = np.asarray(labels)
+    uniq = [int(u) for u in np.unique(labels) if u >= 0]
+    first = {u: int(np.flatnonzero(labels == u)[0]) for u in uniq}
+    size = {u: int((labels == u).sum()) for u in uniq}
+    order = sorted(uniq, key=lambda u: (-size[u], first[u]))
+    return {u: i for i, u in enumerate(order)}
+
+
+def build_sets(result: PcsResult, labels) -> list:
+    """One dict per set, in the result.json layout (kind etc. filled by the sweeps stage)."""
+    from freecad_pcs.engine.plot import set_color
+
+    sets = []
+    labels = np.asarray(labels)
+    for sid in range(int(labels.max()) + 1 if len(labels) and labels.max() >= 0 else 0):
+        ids = np.flatnonzero(labels == sid).tolist()
+        if not ids:
+            continue
+        secs = [result.sections[i] for i in ids]
+        sets.append({
+            "id": sid,
+            "section_ids": ids,
+            "n_sections": len(ids),
+            "n_full": int(sum(s.closed for s in secs)),
+            "mean_fit_error": float(np.mean([s.gauss_fit_error for s in secs])),
+            "kind": "unknown",
+            "params": {},
+            "material": "unknown",
+            "ambiguous_with": [],
+            "color": set_color(sid),
+        })
+    return sets

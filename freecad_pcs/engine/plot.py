@@ -1,0 +1,127 @@
+"""PNG pictures of a mesh with its sections (matplotlib, Agg backend, headless).
+
+Two views side by side (front-left and back-right), so sections hidden behind the part in one
+view show in the other. Used by the CLI ``--plot`` options and by ``make demo``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# a qualitative palette with enough distinct colours for the sets of a part
+PALETTE = [
+    "#e6194b", "#3cb44b", "#4363d8", "#f58231", "#911eb4", "#42d4f4", "#f032e6", "#9a6324",
+    "#469990", "#800000", "#808000", "#000075", "#bfef45", "#ffe119", "#dcbeff", "#fabed4",
+    "#aaffc3", "#ffd8b1", "#a9a9a9", "#000000",
+]
+
+
+def set_color(i: int) -> str:
+    return PALETTE[i % len(PALETTE)]
+
+
+def hex_to_rgb(h: str) -> tuple:
+    h = h.lstrip("#")
+    return tuple(int(h[k:k + 2], 16) / 255.0 for k in (0, 2, 4))
+
+
+def _mesh_collection(vertices, faces, max_faces=12000, light=(0.3, -0.5, 0.8)):
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    f = np.asarray(faces)
+    if len(f) > max_faces:
+        step = int(np.ceil(len(f) / max_faces))
+        f = f[::step]
+    tri = np.asarray(vertices)[f]
+    nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    nrm /= np.maximum(np.linalg.norm(nrm, axis=1), 1e-300)[:, None]
+    ld = np.asarray(light, dtype=float)
+    ld /= np.linalg.norm(ld)
+    shade = 0.55 + 0.35 * np.abs(nrm @ ld)
+    col = np.stack([shade, shade, shade, np.full(len(shade), 0.35)], axis=1)
+    return Poly3DCollection(tri, facecolors=col, edgecolors="none", linewidths=0)
+
+
+def plot_sections(vertices, faces, curves, path, title="", legend=None, views=((22, -60),
+                  (22, 120)), dpi=110):
+    """Draw the mesh in grey and each curve in its colour; save a PNG.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    curves : list of (points (k, 3), closed: bool, color: str, linewidth: float)
+    legend : list of (label, color), optional
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    v = np.asarray(vertices, dtype=float)
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    centre, half = 0.5 * (lo + hi), 0.5 * float((hi - lo).max())
+    fig = plt.figure(figsize=(6.2 * len(views), 6.4), dpi=dpi)
+    for k, (elev, azim) in enumerate(views):
+        ax = fig.add_subplot(1, len(views), k + 1, projection="3d")
+        ax.add_collection3d(_mesh_collection(v, faces))
+        for pts, closed, color, lw in curves:
+            p = np.asarray(pts, dtype=float)
+            if closed and len(p) > 2:
+                p = np.vstack([p, p[:1]])
+            ax.plot(p[:, 0], p[:, 1], p[:, 2], color=color, linewidth=lw)
+        for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
+            setter(c - half, c + half)
+        try:
+            ax.set_box_aspect((1, 1, 1), zoom=1.35)
+        except TypeError:  # matplotlib < 3.6 has no zoom
+            ax.set_box_aspect((1, 1, 1))
+        ax.view_init(elev=elev, azim=azim)
+        ax.set_axis_off()
+    if title:
+        fig.suptitle(title, fontsize=11)
+    if legend:
+        handles = [Line2D([0], [0], color=c, lw=3) for _, c in legend]
+        ncol = 1 if len(legend) <= 12 else 2
+        fig.legend(handles, [lab for lab, _ in legend], loc="center right", fontsize=8,
+                   ncol=ncol, frameon=False)
+        fig.subplots_adjust(left=0.0, right=0.84 if ncol == 1 else 0.76, top=0.93, bottom=0.0,
+                            wspace=0.0)
+    else:
+        fig.subplots_adjust(left=0.0, right=1.0, top=0.93, bottom=0.0, wspace=0.0)
+    fig.savefig(path, bbox_inches="tight", pad_inches=0.05)
+    plt.close(fig)
+    return path
+
+
+def plot_pcs(model, sections, path, title=""):
+    """Sections stage picture: full PCS in blue, partial PCS in brown (as the paper's Fig. 2)."""
+    full, partial = "#1f5fbf", "#b5651d"
+    lw = 0.9 if len(sections) < 300 else 0.5
+    curves = [(s.points, s.closed, full if s.closed else partial, lw) for s in sections]
+    nf = sum(1 for s in sections if s.closed)
+    legend = [(f"full PCS ({nf})", full), (f"partial PCS ({len(sections) - nf})", partial)]
+    return plot_sections(model.vertices, model.faces, curves, path, title=title, legend=legend)
+
+
+def plot_sets(model, result, path, title=""):
+    """Sets picture: the mesh grey, each set's sections in its colour, outliers thin black."""
+    curves = []
+    legend = []
+    for st in result.sets:
+        color = st.get("color") or set_color(st["id"])
+        for sid in st["section_ids"]:
+            s = result.sections[sid]
+            curves.append((s.points, s.closed, color, 1.1))
+        label = f"set {st['id']}: {len(st['section_ids'])}"
+        if st.get("kind") and st["kind"] != "unknown":
+            label += f" {st['kind']}"
+        legend.append((label, color))
+    n_out = int(np.sum(result.outlier))
+    if n_out:
+        for i in np.flatnonzero(result.outlier):
+            s = result.sections[i]
+            curves.append((s.points, s.closed, "#00000055", 0.5))
+        legend.append((f"outliers: {n_out}", "#888888"))
+    return plot_sections(model.vertices, model.faces, curves, path, title=title, legend=legend)

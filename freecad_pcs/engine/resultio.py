@@ -1,0 +1,158 @@
+"""The one result object (:class:`PcsResult`) and its versioned JSON document.
+
+``result.json`` (schema_version 1) holds the blocks named in DESIGN.md: ``mesh``, ``params``,
+``sections``, ``sets``, ``alternatives``, ``timings``; plus ``summary``. Everything the FreeCAD
+layer needs is in it, so reopening a document never recomputes the engine.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from freecad_pcs.engine.types import Section
+
+SCHEMA_VERSION = 1
+
+
+@dataclass
+class PcsResult:
+    """Everything the engine found for one mesh.
+
+    Attributes
+    ----------
+    sections : list of Section
+    outlier : (N,) bool, one flag per section
+    labels : (N,) int, the set of each section, -1 for outliers / unassigned
+    sets : list of dict, one per set (``id``, ``section_ids``, ``kind``, ``params``,
+        ``material``, ``ambiguous_with``, ``color``...)
+    alternatives : list of dict (``n_sets``, ``silhouette``, ``labels``)
+    """
+
+    mesh: dict
+    params: dict
+    sections: list
+    outlier: np.ndarray | None = None
+    labels: np.ndarray | None = None
+    sets: list = field(default_factory=list)
+    alternatives: list = field(default_factory=list)
+    timings: dict = field(default_factory=dict)
+    summary: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        n = len(self.sections)
+        if self.outlier is None:
+            self.outlier = np.zeros(n, dtype=bool)
+        if self.labels is None:
+            self.labels = np.full(n, -1, dtype=np.int64)
+        self.outlier = np.asarray(self.outlier, dtype=bool)
+        self.labels = np.asarray(self.labels, dtype=np.int64)
+
+    # -- JSON ---------------------------------------------------------------------------
+    def to_dict(self, include_timings: bool = True) -> dict:
+        doc = {
+            "schema_version": SCHEMA_VERSION,
+            "mesh": _clean(self.mesh),
+            "params": _clean(self.params),
+            "sections": [
+                section_to_dict(s, bool(self.outlier[i]), int(self.labels[i]))
+                for i, s in enumerate(self.sections)
+            ],
+            "sets": _clean(self.sets),
+            "alternatives": _clean(self.alternatives),
+            "summary": _clean(self.summary),
+        }
+        if include_timings:
+            doc["timings"] = {k: round(float(v), 4) for k, v in self.timings.items()}
+        return doc
+
+    def to_json(self, path=None, include_timings: bool = True) -> str:
+        text = json.dumps(self.to_dict(include_timings), indent=1, allow_nan=False)
+        if path is not None:
+            with open(path, "w", encoding="utf-8") as fh:
+                fh.write(text)
+                fh.write("\n")
+        return text
+
+    @classmethod
+    def from_dict(cls, doc: dict) -> PcsResult:
+        ver = doc.get("schema_version")
+        if ver != SCHEMA_VERSION:
+            raise ValueError(f"unsupported result schema_version {ver!r} (expected 1)")
+        secs, outl, labs = [], [], []
+        for d in doc.get("sections", []):
+            secs.append(section_from_dict(d))
+            outl.append(bool(d.get("outlier", False)))
+            labs.append(int(d.get("set", -1)))
+        return cls(mesh=doc.get("mesh", {}), params=doc.get("params", {}), sections=secs,
+                   outlier=np.array(outl, dtype=bool), labels=np.array(labs, dtype=np.int64),
+                   sets=doc.get("sets", []), alternatives=doc.get("alternatives", []),
+                   timings=doc.get("timings", {}), summary=doc.get("summary", {}))
+
+    @classmethod
+    def from_json(cls, text_or_path: str) -> PcsResult:
+        text = text_or_path
+        if not text_or_path.lstrip().startswith("{"):
+            with open(text_or_path, encoding="utf-8") as fh:
+                text = fh.read()
+        return cls.from_dict(json.loads(text))
+
+
+def section_to_dict(s: Section, outlier: bool = False, set_id: int = -1) -> dict:
+    return {
+        "id": int(s.id),
+        "seed_vertex": int(s.seed_vertex),
+        "origin": _vec(s.origin),
+        "normal": _vec(s.normal),
+        "closed": bool(s.closed),
+        "gauss_fit_error": _num(s.gauss_fit_error),
+        "iterations": int(s.iterations),
+        "start_plane": s.start_plane,
+        "outlier": bool(outlier),
+        "set": int(set_id),
+        "points": [_vec(p, 8) for p in s.points],
+        "normals": [_vec(p, 5) for p in s.normals],
+    }
+
+
+def section_from_dict(d: dict) -> Section:
+    pts = np.asarray(d["points"], dtype=np.float64).reshape(-1, 3)
+    nrm = d.get("normals")
+    nrm = np.asarray(nrm, dtype=np.float64).reshape(-1, 3) if nrm else np.zeros_like(pts)
+    return Section(id=int(d["id"]), seed_vertex=int(d["seed_vertex"]),
+                   origin=np.asarray(d["origin"], dtype=np.float64),
+                   normal=np.asarray(d["normal"], dtype=np.float64), points=pts, normals=nrm,
+                   closed=bool(d["closed"]), gauss_fit_error=float(d["gauss_fit_error"]),
+                   iterations=int(d.get("iterations", 0)),
+                   start_plane=str(d.get("start_plane", "kmax")))
+
+
+def _num(x, digits: int = 9):
+    x = float(x)
+    if not math.isfinite(x):
+        return None
+    return float(f"{x:.{digits}g}")
+
+
+def _vec(v, digits: int = 9):
+    return [_num(x, digits) for x in np.asarray(v, dtype=np.float64).ravel()]
+
+
+def _clean(obj):
+    """numpy scalars/arrays -> plain JSON types, recursively; NaN -> None."""
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _clean(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return _num(obj)
+    return obj

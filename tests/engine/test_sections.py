@@ -1,0 +1,198 @@
+"""PCS on analytic shapes with known cross-sections (issue 2)."""
+
+import numpy as np
+import pytest
+import trimesh
+
+from freecad_pcs.engine import meshprep, sections as sc
+from freecad_pcs.engine.seeds import select_seeds
+from freecad_pcs.engine.similarity import resample_polyline
+
+
+def _run(mesh, n_seeds=120, random_state=0, **kw):
+    m = meshprep.from_trimesh(mesh, **kw)
+    seeds = select_seeds(m, n_seeds, random_state)
+    return m, sc.compute_sections(m, seeds)
+
+
+def _angle(a, b):
+    c = abs(float(np.dot(a, b)) / np.linalg.norm(a) / np.linalg.norm(b))
+    return np.degrees(np.arccos(min(1.0, c)))
+
+
+@pytest.mark.parametrize("noise,max_deg,rad_tol", [(0.0, 1.0, 0.005), (0.002, 3.0, 0.02)])
+def test_cylinder_sections_are_circles(sample_cache, noise, max_deg, rad_tol):
+    s = sample_cache("cylinder", noise=noise)
+    comp = s.components[0].params
+    axis, origin = np.asarray(comp["axis"]), np.asarray(comp["origin"])
+    r, length = comp["radius"], comp["length"]
+    m, secs = _run(s.mesh)
+    checked = 0
+    for sec in secs:
+        t = float((m.vertices[sec.seed_vertex] - origin) @ axis)
+        if t < 2 * r or t > length - 2 * r:
+            continue
+        checked += 1
+        assert sec.closed, f"seed at t={t:.1f} gave a partial section"
+        assert _angle(sec.normal, axis) < max_deg
+        q = sec.points - origin
+        radial = q - np.outer(q @ axis, axis)
+        mean_r = np.linalg.norm(radial, axis=1).mean()
+        assert abs(mean_r - r) / r < rad_tol
+    assert checked >= 40
+
+
+def test_cad_box_sections_are_rectangles(sample_cache):
+    s = sample_cache("box", cad_triangles=True)
+    assert len(s.mesh.faces) == 12
+    m, secs = _run(s.mesh)
+    assert m.refined
+    checked = 0
+    for sec in secs:
+        z = m.vertices[sec.seed_vertex, 2]
+        on_long_face = abs(abs(m.vertex_normals[sec.seed_vertex, 2])) < 0.1
+        if not on_long_face or abs(z - 50) > 40:
+            continue
+        checked += 1
+        assert sec.closed
+        assert _angle(sec.normal, [0, 0, 1]) < 0.5
+        ext = sec.points.max(axis=0) - sec.points.min(axis=0)
+        assert ext[0] == pytest.approx(40, rel=0.01)
+        assert ext[1] == pytest.approx(20, rel=0.01)
+        assert sec.length == pytest.approx(120, rel=0.01)
+    assert checked >= 40
+
+
+def test_torus_sections_are_meridian_circles(sample_cache):
+    s = sample_cache("torus")
+    p = s.components[0].params
+    R, r = p["major_radius"], p["minor_radius"]
+    m, secs = _run(s.mesh)
+    assert len(secs) >= 100
+    for sec in secs:
+        assert sec.closed
+        # the plane contains the axis (z through the origin)
+        assert abs(sec.normal[2]) < np.sin(np.radians(1.0))
+        assert abs(sec.normal @ sec.origin) < 0.01 * R
+        c = sec.centroid  # arc-length weighted: crossing points are denser on the inner side
+        assert np.hypot(c[0], c[1]) == pytest.approx(R, rel=0.01)
+        rad = np.linalg.norm(resample_polyline(sec.points, 200, True) - c, axis=1).mean()
+        assert rad == pytest.approx(r, rel=0.01)
+
+
+def test_cone_frustum_normals_follow_axis(sample_cache):
+    s = sample_cache("cone_frustum")
+    p = s.components[0].params
+    axis, origin, length = np.asarray(p["axis"]), np.asarray(p["origin"]), p["length"]
+    m, secs = _run(s.mesh)
+    checked = 0
+    for sec in secs:
+        t = float((m.vertices[sec.seed_vertex] - origin) @ axis)
+        lab = s.component_of(m.vertices[sec.seed_vertex][None])[0]
+        if lab != 0 or t < 8 or t > length - 8:
+            continue
+        checked += 1
+        assert sec.closed
+        assert _angle(sec.normal, axis) < 3.0
+    assert checked >= 40
+
+
+def test_spring_normals_follow_helix(sample_cache):
+    s = sample_cache("spring")
+    p = s.components[0].params
+    R, pitch = p["coil_radius"], p["pitch"]
+    m, secs = _run(s.mesh, n_seeds=150)
+    checked = 0
+    for sec in secs:
+        seed = m.vertices[sec.seed_vertex]
+        if s.component_of(seed[None])[0] != 0:
+            continue
+        c = sec.points.mean(axis=0)
+        z_turn = c[2] / pitch * 2 * np.pi
+        if z_turn < 0.6 or z_turn > 2 * np.pi * p["turns"] - 0.6:  # leave the capped ends
+            continue
+        th = np.arctan2(c[1], c[0])
+        tangent = np.array([-R * np.sin(th), R * np.cos(th), pitch / (2 * np.pi)])
+        checked += 1
+        assert _angle(sec.normal, tangent) < 3.0, (c, sec.normal)
+    assert checked >= 50
+
+
+def test_tee_sections_next_to_junction_are_partial_and_end_at_crease(sample_cache):
+    s = sample_cache("tee")
+    main, branch = s.components[0].params, s.components[1].params
+    rm, rb = main["radius"], branch["radius"]
+    m = meshprep.from_trimesh(s.mesh)
+    h = m.mean_edge_length
+    v = m.vertices
+    # seeds on the main cylinder whose circle is cut by the branch (|x| < rb), branch side up
+    roi = np.flatnonzero((s.component_of(v) == 0) & (np.abs(v[:, 0]) < rb - 2 * h)
+                         & (v[:, 2] > 2))
+    seeds = select_seeds(m, 12, 0, roi_vertices=roi)
+    secs = sc.compute_sections(m, seeds)
+    checked = 0
+    for sec in secs:
+        if _angle(sec.normal, [1, 0, 0]) > 5:
+            continue
+        checked += 1
+        assert not sec.closed
+        for end in (sec.points[0], sec.points[-1]):
+            d_main = abs(np.hypot(end[1], end[2]) - rm)
+            d_branch = abs(np.hypot(end[0], end[1]) - rb)
+            assert d_main < 2.5 * h and d_branch < 2.5 * h, (x, end)
+    assert checked >= 3
+
+
+def test_sections_agree_with_trimesh_oracle(sample_cache):
+    s = sample_cache("tee")
+    m, secs = _run(s.mesh, n_seeds=40)
+    tm = trimesh.Trimesh(m.vertices, m.faces, process=False)
+    for sec in secs[:20]:
+        segs = trimesh.intersections.mesh_plane(tm, sec.normal, sec.origin)
+        a, b = segs[:, 0], segs[:, 1]
+        ab = b - a
+        for q in sec.points[:: max(1, len(sec.points) // 25)]:
+            t = np.clip(((q - a) * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-30), 0, 1)
+            d = np.linalg.norm(a + t[:, None] * ab - q, axis=1).min()
+            assert d < 1e-6 * m.bbox_diagonal
+
+
+def test_section_fields(sample_cache):
+    s = sample_cache("cylinder")
+    m, secs = _run(s.mesh, n_seeds=10)
+    for sec in secs:
+        assert sec.points.shape[1] == 3 and sec.normals.shape == sec.points.shape
+        np.testing.assert_allclose(np.linalg.norm(sec.normals, axis=1), 1, atol=1e-9)
+        assert np.linalg.norm(sec.normal) == pytest.approx(1)
+        assert sec.gauss_fit_error >= 0 and sec.iterations >= 1
+        assert sec.start_plane in ("kmax", "kmin")
+        # the plane passes through the seed, the points lie on it
+        assert np.abs((sec.points - sec.origin) @ sec.normal).max() < 1e-9 * m.bbox_diagonal
+
+
+def test_seeds_deterministic_and_roi(sample_cache):
+    s = sample_cache("tee")
+    m = meshprep.from_trimesh(s.mesh)
+    a = select_seeds(m, 50, random_state=3)
+    b = select_seeds(m, 50, random_state=3)
+    np.testing.assert_array_equal(a, b)
+    assert len(a) == 50
+    # region of interest: the branch faces only
+    lab = s.component_of(s.mesh.triangles_center)
+    roi = np.flatnonzero(lab == 1)
+    c = select_seeds(m, 30, random_state=0, roi_faces=roi)
+    assert np.all(s.component_of(m.vertices[c], tol=0.5) == 1)
+    with pytest.raises(ValueError):
+        select_seeds(m, 0)
+
+
+def test_seeds_are_spread(sample_cache):
+    s = sample_cache("cylinder")
+    m = meshprep.from_trimesh(s.mesh)
+    seeds = select_seeds(m, 100, 0)
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(m.vertices[seeds]).query(m.vertices[seeds], k=2)
+    nn = d[:, 1]
+    # uniform: no clumps (nearest-seed distances within a factor ~4 of each other)
+    assert nn.min() > 0.25 * np.median(nn)

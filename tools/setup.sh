@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# make setup: install what a fresh Debian 12/13 machine lacks, idempotently and quickly.
+#  - system: FreeCAD (0.20.2 on Debian 12, 1.0.x on Debian 13), python3-sklearn (numpy, scipy
+#    come with it), python3-venv, python3-matplotlib, Xvfb; only when something is missing;
+#  - .venv: made from /usr/bin/python3 with --system-site-packages (so FreeCAD's Python and the
+#    venv see the same numpy/scipy/sklearn); trimesh, manifold3d and pytest pip-installed there.
+#    FreeCAD gets .venv's site-packages on PYTHONPATH (tests/*/run.sh, freecad_pcs.headless).
+set -euo pipefail
+REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$REPO"
+
+need_apt=()
+command -v freecadcmd >/dev/null 2>&1 || need_apt+=(freecad)
+command -v xvfb-run >/dev/null 2>&1 || need_apt+=(xvfb)
+/usr/bin/python3 -c "import sklearn" >/dev/null 2>&1 || need_apt+=(python3-sklearn)
+/usr/bin/python3 -c "import matplotlib" >/dev/null 2>&1 || need_apt+=(python3-matplotlib)
+/usr/bin/python3 -c "import ensurepip, venv" >/dev/null 2>&1 || need_apt+=(python3-venv)
+if [ ${#need_apt[@]} -gt 0 ]; then
+    echo "setup: installing ${need_apt[*]} (apt)"
+    SUDO=""
+    if [ "$(id -u)" != 0 ]; then SUDO="sudo"; fi
+    export DEBIAN_FRONTEND=noninteractive
+    $SUDO apt-get update -q
+    $SUDO apt-get install -y -q --no-install-recommends "${need_apt[@]}" xauth
+fi
+
+if [ ! -x .venv/bin/python ]; then
+    echo "setup: creating .venv (system site packages)"
+    /usr/bin/python3 -m venv --system-site-packages .venv
+fi
+if ! .venv/bin/python -c "import trimesh, manifold3d, pytest" >/dev/null 2>&1; then
+    echo "setup: pip install trimesh manifold3d pytest"
+    .venv/bin/python -m pip install -q --disable-pip-version-check \
+        "trimesh>=4" "manifold3d>=2.5" "pytest>=7"
+fi
+.venv/bin/python - <<'PY'
+import numpy, scipy, sklearn, trimesh, matplotlib
+print(f"setup: ok (numpy {numpy.__version__}, scipy {scipy.__version__}, "
+      f"scikit-learn {sklearn.__version__}, trimesh {trimesh.__version__})")
+PY
