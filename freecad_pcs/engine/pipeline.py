@@ -37,6 +37,9 @@ class AnalysisParams:
     dim: int = 5
     outlier_threshold: float | None = None  # default 0.4 * neighbors
     lle_reg: float = 1e-3
+    merge_tol: float = 0.25
+    min_set_size: int = 5
+    duplicate_eps: float = 0.05
     max_edge: float | None = None
     roi_faces: list | None = None
     sections: SectionParams = field(default_factory=SectionParams)
@@ -149,22 +152,41 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
     sp = params.similarity_params()
 
     clock.start("similarity")
-    desc = describe_sections(sections, sp.n_points)
-    graph = similarity_graph(sections, sp, desc)
+    from freecad_pcs.engine.similarity import duplicate_groups
+
+    desc_all = describe_sections(sections, sp.n_points)
+    rep = duplicate_groups(desc_all, sp, params.duplicate_eps)
+    reps = np.unique(rep)  # one representative per group of coinciding sections
+    rsec = [sections[i] for i in reps]
+    desc = _subset(desc_all, reps)
+    if len(reps) < 3:
+        result.summary["note"] = "all sections coincide: one set"
+        result.labels = np.zeros(n, dtype=np.int64)
+        result.sets = build_sets(result, result.labels)
+        result.timings = {**clock.timings, "total": time.perf_counter() - t_all}
+        return result, model
+    graph = similarity_graph(rsec, sp, desc)
     clock.stop()
 
     clock.start("outliers")
     from freecad_pcs.engine.outliers import find_outliers
 
-    outlier = find_outliers(graph.neighbors, params.resolved_threshold())
-    keep = np.flatnonzero(~outlier)
+    r_out = find_outliers(graph.neighbors, params.resolved_threshold())
+    keep = np.flatnonzero(~r_out)
     if len(keep) < max(params.dim + 2, 4):  # too few left: keep everything rather than nothing
-        outlier[:] = False
-        keep = np.arange(n)
-    kept_sections = [sections[i] for i in keep]
+        r_out[:] = False
+        keep = np.arange(len(reps))
+    kept_sections = [rsec[i] for i in keep]
     graph_in = similarity_graph(kept_sections, sp, _subset(desc, keep))
     clock.stop()
+    # map representatives back to all sections
+    pos_of = np.full(n, -1, dtype=np.int64)
+    pos_of[reps] = np.arange(len(reps))
+    rpos = pos_of[rep]  # (n,) representative position of every section
+    outlier = r_out[rpos]
     result.outlier = outlier
+    kpos = np.full(len(reps), -1, dtype=np.int64)
+    kpos[keep] = np.arange(len(keep))
 
     clock.start("embedding")
     from freecad_pcs.engine.embedding import lle_from_vectors
@@ -181,21 +203,44 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
     aap.fit(emb.Y)
     clock.stop()
 
-    labels_in = np.asarray(aap.labels_, dtype=np.int64)
+    from freecad_pcs.engine.merging import dissolve_small_sets, merge_adjacent_sets
+
+    labels_ap = np.asarray(aap.labels_, dtype=np.int64)
+    ap_solutions = list(getattr(aap, "alternatives_", []) or [])
+    if params.merge_tol > 0 and ap_solutions:
+        # over-segment, then merge: start from the finest stable AP solution and let the merge
+        # join pieces that continue one sweep (see engine/merging.py for why)
+        finest = max(ap_solutions, key=lambda a: a["n_sets"])
+        if finest["n_sets"] > len(np.unique(labels_ap)):
+            labels_ap = np.asarray(finest["labels"], dtype=np.int64)
+    labels_in = labels_ap
+    if params.merge_tol > 0:
+        labels_in = merge_adjacent_sets(labels_ap, graph_in.neighbors, graph_in.vectors,
+                                        tol=params.merge_tol)
     # renumber sets by size (largest first), ties by first section: stable ids
-    labels = np.full(n, -1, dtype=np.int64)
-    mapping = _size_order(labels_in)
-    labels[keep] = [mapping.get(int(x), -1) for x in labels_in]
+    def to_all(lab_kept):
+        """Labels of the kept representatives -> labels of all sections (copies included)."""
+        mapping = _size_order(lab_kept)
+        lk = np.array([mapping.get(int(x), -1) for x in lab_kept], dtype=np.int64)
+        kp = kpos[rpos]
+        return np.where(kp >= 0, lk[np.maximum(kp, 0)], -1)
+
+    labels = _renumber_by_size(dissolve_small_sets(to_all(labels_in), params.min_set_size))
     result.labels = labels
     result.sets = build_sets(result, labels)
     alts = []
+    seen_alt = {tuple(labels_in.tolist())}
     for alt in getattr(aap, "alternatives_", []) or []:
         lab = np.asarray(alt["labels"], dtype=np.int64)
-        full = np.full(n, -1, dtype=np.int64)
-        m = _size_order(lab)
-        full[keep] = [m.get(int(x), -1) for x in lab]
-        alts.append({"n_sets": int(alt["n_sets"]), "silhouette": float(alt["silhouette"]),
-                     "labels": full.tolist()})
+        if params.merge_tol > 0:
+            lab = merge_adjacent_sets(lab, graph_in.neighbors, graph_in.vectors,
+                                      tol=params.merge_tol)
+        if tuple(lab.tolist()) in seen_alt:
+            continue
+        seen_alt.add(tuple(lab.tolist()))
+        full = _renumber_by_size(dissolve_small_sets(to_all(lab), params.min_set_size))
+        alts.append({"n_sets": int(full.max() + 1), "silhouette": _silhouette(
+            emb.Y, full[reps[keep]]), "ap_sets": int(alt["n_sets"]), "labels": full.tolist()})
     result.alternatives = alts
 
     clock.start("sweeps")
@@ -209,10 +254,12 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
 
     result.summary.update({
         "outliers": int(outlier.sum()),
+        "distinct_sections": int(len(reps)),
         "sets": len(result.sets),
         "embedding_components": int(getattr(emb, "n_graph_components", 1)),
         "clustering_converged": bool(getattr(aap, "converged_", True)),
-        "silhouette": float(getattr(aap, "silhouette_", float("nan"))),
+        "silhouette": _silhouette(emb.Y, labels[reps[keep]]),
+        "ap_sets": int(len(np.unique(labels_ap[labels_ap >= 0]))),
     })
     result.timings = {**clock.timings, "total": time.perf_counter() - t_all}
     if progress is not None:
@@ -220,12 +267,30 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
     return result, model
 
 
+def _silhouette(Y, labels) -> float:
+    labels = np.asarray(labels)
+    ok = labels >= 0
+    Y, labels = np.asarray(Y)[ok], labels[ok]
+    k = len(np.unique(labels))
+    if k < 2 or k >= len(labels):
+        return float("nan")
+    from freecad_pcs.engine.clustering import mean_silhouette
+
+    return float(mean_silhouette(Y, labels))
+
+
 def _subset(desc, keep):
     from freecad_pcs.engine.similarity import SectionDescriptors
 
     return SectionDescriptors(desc.centroids[keep], desc.normals[keep], desc.size[keep],
-                              desc.closed[keep], desc.z[keep], desc.fz[keep],
+                              desc.material[keep], desc.closed[keep], desc.z[keep], desc.fz[keep],
                               desc.resampled[keep])
+
+
+def _renumber_by_size(labels) -> np.ndarray:
+    labels = np.asarray(labels, dtype=np.int64)
+    m = _size_order(labels)
+    return np.array([m.get(int(x), -1) for x in labels], dtype=np.int64)
 
 
 def _size_order(labels) -> dict:

@@ -13,6 +13,9 @@ the best cyclic shift (start point) for all shifts at once is the peak of
 D depends on where each polyline starts). For open sections only the forward/reversed matches
 count.
 
+A fifth term M (material side) separates a bore from the shaft it surrounds; see
+:func:`pair_vectors`.
+
 Only k nearest neighbours are needed downstream: candidates come from a KD-tree over the
 centroids (``n_candidates`` per section), never all N^2 pairs.
 """
@@ -36,6 +39,7 @@ class SimilarityParams:
     d_scale: float = 0.1
     r_scale: float = 1.0
     s_scale: float = 1.0
+    m_scale: float = 1.0
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -48,7 +52,7 @@ class SimilarityGraph:
     Attributes
     ----------
     neighbors : (N, K) int, neighbour indices (never the section itself)
-    vectors : (N, K, 4) float, normalised V_ij = (T, R, S, D) for each neighbour
+    vectors : (N, K, 5) float, normalised V_ij = (T, R, S, D, M) for each neighbour
     distances : (N, K) float, |V_ij|, ascending per row
     """
 
@@ -105,6 +109,8 @@ class SectionDescriptors:
     centroids : (N, 3) float
     normals : (N, 3) float
     size : (N,) float, RMS distance of the resampled points from their centroid
+    material : (N,) float, +1 when the surface normals point away from the centroid (material
+        inside: a boss, a shaft), -1 when they point towards it (a bore), 0 undecided
     closed : (N,) bool
     fz : (N, 4, n) complex, FFT of the normalised in-plane curve for the variants
         (forward, mirrored, reversed, reversed+mirrored)
@@ -115,6 +121,7 @@ class SectionDescriptors:
     centroids: np.ndarray
     normals: np.ndarray
     size: np.ndarray
+    material: np.ndarray
     closed: np.ndarray
     z: np.ndarray
     fz: np.ndarray
@@ -129,6 +136,7 @@ def describe_sections(sections: list[Section], n_points: int = 100) -> SectionDe
     nrm = np.zeros((N, 3))
     size = np.zeros(N)
     closed = np.zeros(N, dtype=bool)
+    material = np.zeros(N)
     for i, s in enumerate(sections):
         r = resample_polyline(s.points, n_points, s.closed)
         res[i] = r
@@ -147,16 +155,24 @@ def describe_sections(sections: list[Section], n_points: int = 100) -> SectionDe
         z[i, 3] = np.conj(zz[::-1])
         nrm[i] = s.normal / np.linalg.norm(s.normal)
         closed[i] = s.closed
+        out = np.einsum("ij,ij->i", s.points - c, s.normals)
+        rel = float(out.mean()) / max(float(np.abs(out).mean()), 1e-300)
+        material[i] = 1.0 if rel > 0.3 else (-1.0 if rel < -0.3 else 0.0)
     fz = np.fft.fft(z, axis=2)
-    return SectionDescriptors(cent, nrm, size, closed, z, fz, res)
+    return SectionDescriptors(cent, nrm, size, material, closed, z, fz, res)
 
 
 def pair_vectors(desc: SectionDescriptors, i: np.ndarray, j: np.ndarray,
                  params: SimilarityParams, chunk: int = 8192) -> np.ndarray:
-    """Normalised V_ij for pairs (i[k], j[k]), (P, 4) float."""
+    """Normalised V_ij for pairs (i[k], j[k]), (P, 5) float: (T, R, S, D, M).
+
+    M is 1 when one section has the material inside and the other outside (a shaft and the
+    bore around it have the same shape, size and direction), else 0. It is our addition to
+    the paper's four terms: without it a bored hole and its boss merge into one sweep.
+    """
     i = np.asarray(i, dtype=np.int64)
     j = np.asarray(j, dtype=np.int64)
-    out = np.zeros((len(i), 4))
+    out = np.zeros((len(i), 5))
     n = desc.z.shape[2]
     for a in range(0, len(i), chunk):
         ii, jj = i[a:a + chunk], j[a:a + chunk]
@@ -185,6 +201,8 @@ def pair_vectors(desc: SectionDescriptors, i: np.ndarray, j: np.ndarray,
         out[a:a + chunk, 1] = R / params.r_scale
         out[a:a + chunk, 2] = S / params.s_scale
         out[a:a + chunk, 3] = D / params.d_scale
+        mi, mj = desc.material[ii], desc.material[jj]
+        out[a:a + chunk, 4] = ((mi * mj) < 0).astype(np.float64) * params.m_scale
     return out
 
 
@@ -203,10 +221,56 @@ def similarity_graph(sections: list[Section], params: SimilarityParams | None = 
     cand = np.asarray(cand).reshape(N, kc)
     ii = np.repeat(np.arange(N), kc)
     jj = cand.ravel()
-    V = pair_vectors(desc, ii, jj, params).reshape(N, kc, 4)
+    V = pair_vectors(desc, ii, jj, params).reshape(N, kc, -1)
     dist = np.linalg.norm(V, axis=2)
     dist[cand == np.arange(N)[:, None]] = np.inf  # self, by index (duplicates stay)
     order = np.argsort(dist, axis=1, kind="stable")[:, :k]
     rows = np.arange(N)[:, None]
     return SimilarityGraph(neighbors=cand[rows, order], vectors=V[rows, order],
                            distances=dist[rows, order])
+
+
+def duplicate_groups(desc: SectionDescriptors, params: SimilarityParams | None = None,
+                     eps: float = 0.05) -> np.ndarray:
+    """Group sections that are the same cross-section found from several seeds.
+
+    Seeds spread uniformly over a tube land many times on the same ring; their sections
+    coincide (|V_ij| ~ 0). Left in, each section's k nearest neighbours are its own copies and
+    the k-NN graph falls apart into cliques, one per ring, with no link along the sweep. So
+    copies (|V_ij| < ``eps``) are united and only one representative per group goes on.
+
+    Returns
+    -------
+    (N,) int, the representative (the group's leader, its smallest index) of every section
+    """
+    params = params or SimilarityParams()
+    N = len(desc.size)
+    if N < 2:
+        return np.arange(N)
+    kc = min(N, max(params.n_candidates, 3 * params.k) + 1)
+    tree = cKDTree(desc.centroids)
+    _, cand = tree.query(desc.centroids, k=kc)
+    cand = np.asarray(cand).reshape(N, kc)
+    ii = np.repeat(np.arange(N), kc)
+    jj = cand.ravel()
+    sel = ii < jj
+    ii, jj = ii[sel], jj[sel]
+    V = pair_vectors(desc, ii, jj, params)
+    close = np.linalg.norm(V, axis=1) < eps
+    # leader grouping, not connected components: copies within eps of a leader join it, so a
+    # chain of sections each slightly apart never collapses into one group
+    rep = np.arange(N)
+    assigned = np.zeros(N, dtype=bool)
+    ii, jj = ii[close], jj[close]
+    order = np.argsort(ii, kind="stable")
+    ii, jj = ii[order], jj[order]
+    starts = np.searchsorted(ii, np.arange(N + 1))
+    for i in range(N):
+        if assigned[i]:
+            continue
+        assigned[i] = True
+        js = jj[starts[i]:starts[i + 1]]
+        js = js[~assigned[js]]
+        rep[js] = i
+        assigned[js] = True
+    return rep
