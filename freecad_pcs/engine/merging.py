@@ -109,3 +109,161 @@ def dissolve_small_sets(labels, min_size: int) -> np.ndarray:
         if v >= 0:
             out[i] = seen.setdefault(v, len(seen))
     return out
+
+
+def merge_coaxial_sets(labels, desc, params=None, min_size: int = 5, max_angle_deg: float = 3.0,
+                       max_offset: float = 0.15, max_scale: float = 0.15,
+                       max_shape: float = 0.5) -> np.ndarray:
+    """Union straight sets that are pieces of one extrusion interrupted by another feature.
+
+    A cylinder running through a cube gives two stubs on either side of it; they are not
+    neighbours in the k-NN graph, so :func:`merge_adjacent_sets` cannot join them. Two sets
+    are pieces of one extrusion when each is straight (normals parallel, centroids on one line
+    along them), their axes coincide (angle below ``max_angle_deg``, the other set's centroid
+    within ``max_offset`` section sizes of the axis), and their sections agree in size
+    (``|log2|`` ratio below ``max_scale``), shape (normalised D below ``max_shape``) and
+    material side.
+
+    Parameters
+    ----------
+    labels : (N,) int, -1 unassigned
+    desc : SectionDescriptors of the same N sections
+    """
+    from freecad_pcs.engine.similarity import SimilarityParams, pair_vectors
+
+    params = params or SimilarityParams()
+    lab = np.asarray(labels, dtype=np.int64)
+    if lab.size == 0 or lab.max() < 1:
+        return lab.copy()
+    n_sets = int(lab.max()) + 1
+    info = {}
+    for c in range(n_sets):
+        idx = np.flatnonzero(lab == c)
+        if len(idx) < min_size:
+            continue
+        nrm = desc.normals[idx].copy()
+        nrm[nrm @ nrm[0] < 0] *= -1
+        axis = nrm.mean(axis=0)
+        axis /= np.linalg.norm(axis)
+        # straight: most normals parallel and most centroids on the axis (a few sections at a
+        # junction may lean: 80th percentiles, not maxima)
+        ang = np.degrees(np.arccos(np.clip(nrm @ axis, -1, 1)))
+        if np.percentile(ang, 80) > max_angle_deg:
+            continue
+        cen = desc.centroids[idx]
+        mid = np.median(cen, axis=0)
+        off = cen - mid
+        radial = off - np.outer(off @ axis, axis)
+        size = float(np.median(desc.size[idx]))
+        if np.percentile(np.linalg.norm(radial, axis=1), 80) > max_offset * max(size, 1e-300):
+            continue
+        # the most central section represents the set's shape
+        rep = idx[int(np.argmin(np.linalg.norm(radial, axis=1) + np.abs(off @ axis)))]
+        mat = float(np.sign(np.sum(desc.material[idx])))
+        info[c] = (axis, mid, size, rep, mat)
+    keys = sorted(info)
+    parent = list(range(n_sets))
+
+    def find(x):
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for ai, a in enumerate(keys):
+        ax_a, mid_a, size_a, rep_a, mat_a = info[a]
+        for b in keys[ai + 1:]:
+            ax_b, mid_b, size_b, rep_b, mat_b = info[b]
+            if mat_a != mat_b:
+                continue
+            if np.degrees(np.arccos(min(1.0, abs(float(ax_a @ ax_b))))) > max_angle_deg:
+                continue
+            d = mid_b - mid_a
+            radial = np.linalg.norm(d - (d @ ax_a) * ax_a)
+            if radial > max_offset * max(size_a, size_b):
+                continue
+            v = pair_vectors(desc, np.array([rep_a]), np.array([rep_b]), params)[0]
+            if v[2] > max_scale / params.s_scale or v[3] > max_shape:
+                continue
+            ra, rb = find(a), find(b)
+            if ra != rb:
+                parent[max(ra, rb)] = min(ra, rb)
+    roots = np.array([find(x) for x in range(n_sets)])
+    merged = np.where(lab >= 0, roots[np.maximum(lab, 0)], -1)
+    out = np.full_like(merged, -1)
+    seen = {}
+    for i, v in enumerate(merged.tolist()):
+        if v >= 0:
+            out[i] = seen.setdefault(v, len(seen))
+    return out
+
+
+def reject_incoherent_sets(labels, neighbors, normals, max_turn_deg: float = 20.0,
+                           min_links: int = 3) -> tuple[np.ndarray, list]:
+    """Unassign sets whose sections do not follow one another like a sweep's.
+
+    Along a sweep, a section's nearest neighbours in its own set have nearly the same plane
+    normal (the trajectory turns slowly). A set gathered from sections that only resemble each
+    other (partial loops around a junction, cut in all directions) has neighbours whose normals
+    differ wildly. The median, over the set, of the angle to its in-set neighbours tells them
+    apart; sets above ``max_turn_deg`` are dissolved (the paper too drops sets of "sparse and
+    non-uniformly spaced PCS").
+
+    Returns
+    -------
+    labels : (N,) int, renumbered, rejected sets -> -1
+    rejected : list of dict (original id, size, median turn in degrees)
+    """
+    lab = np.asarray(labels, dtype=np.int64).copy()
+    nb = np.asarray(neighbors)
+    nrm = np.asarray(normals, dtype=np.float64)
+    if lab.size == 0 or lab.max() < 0:
+        return lab, []
+    same = (lab[:, None] == lab[nb]) & (lab[:, None] >= 0)
+    cosang = np.abs(np.einsum("ij,ikj->ik", nrm, nrm[nb]))
+    turn = np.degrees(np.arccos(np.clip(cosang, 0.0, 1.0)))
+    rejected = []
+    for c in range(int(lab.max()) + 1):
+        rows = lab == c
+        t = turn[rows][same[rows]]
+        if t.size < min_links:
+            continue
+        med = float(np.median(t))
+        if med > max_turn_deg:
+            rejected.append({"set": c, "sections": int(rows.sum()), "median_turn_deg": med})
+            lab[rows] = -1
+    out = np.full_like(lab, -1)
+    seen = {}
+    for i, v in enumerate(lab.tolist()):
+        if v >= 0:
+            out[i] = seen.setdefault(v, len(seen))
+    return out, rejected
+
+
+def split_by_material(labels, material, min_share: float = 0.15) -> np.ndarray:
+    """Split sets that hold sections with the material on both sides.
+
+    A boss and the bore inside it, or a mug's outside and inside wall, have the same shape and
+    direction; the clustering can put them in one set although one adds and one removes
+    material (paper Fig. 19). A set where both signs hold at least ``min_share`` of the
+    sections is split in two by the sign (undecided sections follow the majority).
+    """
+    lab = np.asarray(labels, dtype=np.int64).copy()
+    mat = np.asarray(material)
+    if lab.size == 0 or lab.max() < 0:
+        return lab
+    nxt = int(lab.max()) + 1
+    for c in range(nxt):
+        rows = np.flatnonzero(lab == c)
+        if len(rows) == 0:
+            continue
+        pos, neg = (mat[rows] > 0).sum(), (mat[rows] < 0).sum()
+        if min(pos, neg) >= min_share * len(rows):
+            lab[rows[mat[rows] < 0]] = nxt
+            nxt += 1
+    out = np.full_like(lab, -1)
+    seen = {}
+    for i, v in enumerate(lab.tolist()):
+        if v >= 0:
+            out[i] = seen.setdefault(v, len(seen))
+    return out

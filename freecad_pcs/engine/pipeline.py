@@ -39,6 +39,8 @@ class AnalysisParams:
     lle_reg: float = 1e-3
     merge_tol: float = 0.25
     min_set_size: int = 5
+    max_turn_deg: float = 20.0
+    describe_sweeps: bool = True
     duplicate_eps: float = 0.05
     max_edge: float | None = None
     roi_faces: list | None = None
@@ -203,7 +205,23 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
     aap.fit(emb.Y)
     clock.stop()
 
-    from freecad_pcs.engine.merging import dissolve_small_sets, merge_adjacent_sets
+    from freecad_pcs.engine.merging import (dissolve_small_sets, merge_adjacent_sets,
+                                            merge_coaxial_sets, reject_incoherent_sets,
+                                            split_by_material)
+
+    desc_in = _subset(desc, keep)
+
+    rejected_log = []
+
+    def merged(lab, log=None):
+        lab = merge_adjacent_sets(lab, graph_in.neighbors, graph_in.vectors, tol=params.merge_tol)
+        lab = merge_coaxial_sets(lab, desc_in, sp)
+        lab = split_by_material(lab, desc_in.material)
+        lab, rej = reject_incoherent_sets(lab, graph_in.neighbors, desc_in.normals,
+                                          params.max_turn_deg)
+        if log is not None:
+            log.extend(rej)
+        return lab
 
     labels_ap = np.asarray(aap.labels_, dtype=np.int64)
     ap_solutions = list(getattr(aap, "alternatives_", []) or [])
@@ -215,8 +233,7 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
             labels_ap = np.asarray(finest["labels"], dtype=np.int64)
     labels_in = labels_ap
     if params.merge_tol > 0:
-        labels_in = merge_adjacent_sets(labels_ap, graph_in.neighbors, graph_in.vectors,
-                                        tol=params.merge_tol)
+        labels_in = merged(labels_ap, rejected_log)
     # renumber sets by size (largest first), ties by first section: stable ids
     def to_all(lab_kept):
         """Labels of the kept representatives -> labels of all sections (copies included)."""
@@ -233,8 +250,7 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
     for alt in getattr(aap, "alternatives_", []) or []:
         lab = np.asarray(alt["labels"], dtype=np.int64)
         if params.merge_tol > 0:
-            lab = merge_adjacent_sets(lab, graph_in.neighbors, graph_in.vectors,
-                                      tol=params.merge_tol)
+            lab = merged(lab)
         if tuple(lab.tolist()) in seen_alt:
             continue
         seen_alt.add(tuple(lab.tolist()))
@@ -248,13 +264,15 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
         from freecad_pcs.engine import sweeps
     except ImportError:
         sweeps = None
-    if sweeps is not None:
+    if sweeps is not None and params.describe_sweeps:
         sweeps.describe_sets(result, model)
     clock.stop()
 
     result.summary.update({
         "outliers": int(outlier.sum()),
         "distinct_sections": int(len(reps)),
+        "rejected_sets": rejected_log,
+        "unassigned": int(((labels < 0) & ~outlier).sum()),
         "sets": len(result.sets),
         "embedding_components": int(getattr(emb, "n_graph_components", 1)),
         "clustering_converged": bool(getattr(aap, "converged_", True)),

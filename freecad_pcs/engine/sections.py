@@ -95,6 +95,10 @@ class SlicingIndex:
         # scratch array mapping a mesh edge to a local node (reused by every slice)
         self._edge_slot = np.zeros(len(model.edges), dtype=np.int64)
 
+    def slice(self, p: np.ndarray, n: np.ndarray):
+        """The chain through ``p`` of the plane (p, n): see :func:`slice_chain`."""
+        return slice_chain(self, p, n)
+
     def candidate_faces(self, p: np.ndarray, n: np.ndarray) -> np.ndarray:
         """Faces that may cross the plane (p, n), (m,) int."""
         dc = (self.cell_centers - p) @ n
@@ -358,7 +362,7 @@ def iterate_plane(index: SlicingIndex, p: np.ndarray, n0: np.ndarray,
     seen = []
     since_best = 0
     for it in range(1, params.max_iterations + 1):
-        res = slice_chain(index, p, n)
+        res = index.slice(p, n)
         if res is None:
             break
         pts, nrm, _edges, start, closed = res
@@ -398,7 +402,7 @@ def iterate_plane(index: SlicingIndex, p: np.ndarray, n0: np.ndarray,
 
 
 def _polish(index, p, n, params, dev_tol, jump_tol, it):
-    res = slice_chain(index, p, n)
+    res = index.slice(p, n)
     if res is None:
         return None
     pts, nrm, _edges, start, closed = res
@@ -463,19 +467,22 @@ def compute_section(index: SlicingIndex, model: MeshModel, seed: int,
 
 
 def compute_sections(model: MeshModel, seeds, params: SectionParams | None = None,
-                     progress=None, cancel=None) -> list[Section]:
+                     progress=None, cancel=None, index=None) -> list[Section]:
     """PCS for every seed (Algorithm 1). Seeds that give no section are skipped.
 
     Parameters
     ----------
     progress : callable(done: int, total: int), optional
     cancel : callable() -> bool, optional; checked every few seeds, raises ``Cancelled``.
+    index : object with ``slice(p, n)``, optional; default a :class:`SlicingIndex` (the
+        benchmark passes a whole-mesh trimesh slicer here to compare against).
     """
     from freecad_pcs.engine.types import Cancelled
 
     params = params or SectionParams()
     seeds = np.asarray(seeds, dtype=np.int64)
-    index = SlicingIndex(model, params.cell_edges)
+    if index is None:
+        index = SlicingIndex(model, params.cell_edges)
     out: list[Section] = []
     t0 = time.perf_counter()
     for k, s in enumerate(seeds.tolist()):
