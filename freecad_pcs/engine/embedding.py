@@ -11,8 +11,14 @@ The steps, and where they deviate from a plain reading of the paper:
 1. Weights (:func:`barycenter_weights`). ``C`` has rank at most D = 4, so it is singular for
    K > 4. As scikit-learn's ``barycenter_weights`` does, ``reg * trace(C)`` is added to its
    diagonal (``reg`` alone when the trace is 0, i.e. all K neighbours identical to the section),
-   ``C w = 1`` is solved and ``w`` is normalised to sum 1 (Eq. 13 plus the sum-to-one constraint).
-2. ``M = (I - W)^T (I - W)`` as a sparse matrix (Eq. 15).
+   ``C w = 1`` is solved and ``w`` is normalised to sum 1 (Eq. 13 plus the sum-to-one
+   constraint). **Deviation:** by default the same regularised least-squares problem is solved
+   with ``w >= 0`` (``weighting="nonnegative"``), because with unsigned similarity vectors the
+   unconstrained weights turn negative and let an oscillation along a sweep cost nothing
+   (worked out in :func:`lle_from_vectors`); ``weighting="paper"`` keeps Eq. 13 as it is.
+2. ``W`` from the weights, plus a small share ``connect`` spread uniformly over each section's
+   neighbours in the symmetrised k-NN graph (**deviation**, see :func:`lle_from_vectors`), and
+   ``M = (I - W)^T (I - W)`` as a sparse matrix (Eq. 15).
 3. Connected components of the symmetrised k-NN graph. A disconnected graph gives one zero
    eigenvalue of M per component, so "skip the bottom eigenvector" would keep component
    indicators instead of coordinates. Each component is therefore embedded on its own.
@@ -20,11 +26,11 @@ The steps, and where they deviate from a plain reading of the paper:
    ``subset_by_index`` up to ``dense_limit`` sections; beyond it ARPACK in shift-invert mode
    around a small *negative* shift (``M - sigma I`` is then positive definite, whereas the
    classic ``sigma = 0`` factorises a singular matrix), falling back to the dense solver if
-   ARPACK does not converge.
+   ARPACK fails.
 5. Scale and placement. Each component's coordinates are centred and every coordinate is scaled
    to unit RMS (the unit-covariance constraint of the paper, per component), so neighbour
    distances are comparable between components. Components are then translated along the
-   first axis so that the gap between any two of them is ``component_separation`` times the
+   first axis so that the gap between any two of them is ``component_separation`` (3) times the
    largest component diameter. Components too small to hold d coordinates (fewer than d + 2
    sections, possible only when K < d + 1) get all their points at their own centre.
 """
@@ -76,12 +82,16 @@ class EmbeddingResult:
 
 
 def _check_positive_float(name: str, value, allow_zero: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name} must be a real number, got {value!r}")
-    value = float(value)
-    if not np.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return value
+    ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
+    v = float(value) if ok else float("nan")
+    if not (ok and np.isfinite(v) and (v > 0 or (v == 0 and allow_zero))):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ValueError(f"{name} must be a finite number {bound}, got {value!r}")
+    return v
+
+
+def _is_int(value) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
 def _check_vectors(vectors) -> np.ndarray:
@@ -259,9 +269,7 @@ def weight_matrix(neighbors, weights) -> sp.csr_matrix:
 def _knn_graph(nb: np.ndarray) -> sp.csr_matrix:
     """Directed k-NN adjacency, ``G[i, j] = 1`` for ``j`` in ``neighbors[i]``."""
     n, k = nb.shape
-    return sp.csr_matrix(
-        (np.ones(n * k), nb.ravel(), np.arange(0, n * k + 1, k)), shape=(n, n)
-    )
+    return sp.csr_matrix((np.ones(n * k), nb.ravel(), np.arange(0, n * k + 1, k)), shape=(n, n))
 
 
 def _component_order(graph: sp.csr_matrix) -> tuple[int, np.ndarray]:
@@ -293,13 +301,16 @@ def _bottom_eigenpairs(
         return vals, vecs
     # Shift-invert around a small negative shift: M - sigma I is positive definite (M itself
     # is singular, which is what makes sigma = 0 fragile), and the wanted eigenvalues are
-    # still the ones nearest sigma.
+    # still the ones nearest sigma. The shift must be small: along a chain of n sections the
+    # bottom eigenvalues of M fall like n^-4 (1e-15 and below for long weakly joined chains),
+    # and with sigma far below them they all map to about 1 / |sigma| and ARPACK crawls (35 s
+    # instead of 0.2 s at n = 5000 for sigma = -1e-9).
     scale = float(m.diagonal().mean()) or 1.0
     v0 = np.random.RandomState(random_state).uniform(-1.0, 1.0, n)
     mc = m.tocsc()
-    for sigma in (-1e-9 * scale, -1e-6 * scale):
+    for sigma in (-1e-11 * scale, -1e-8 * scale):
         try:
-            vals, vecs = eigsh(mc, k=n_eig, sigma=sigma, which="LM", v0=v0, maxiter=5000)
+            vals, vecs = eigsh(mc, k=n_eig, sigma=sigma, which="LM", v0=v0, maxiter=1000)
         except (ArpackNoConvergence, ArpackError, RuntimeError) as exc:
             logger.debug("eigsh with sigma=%g failed: %s", sigma, exc)
             continue
@@ -393,19 +404,15 @@ def lle_from_vectors(
         raise ValueError(
             f"vectors must have shape (N, K, D) matching neighbors {nb.shape}, got {v.shape}"
         )
-    if (
-        isinstance(n_components, bool)
-        or not isinstance(n_components, numbers.Integral)
-        or n_components < 1
-    ):
+    if not _is_int(n_components) or n_components < 1:
         raise ValueError(f"n_components must be an integer >= 1, got {n_components!r}")
     if weighting not in ("nonnegative", "paper"):
         raise ValueError(f"weighting must be 'nonnegative' or 'paper', got {weighting!r}")
     connect = _check_positive_float("connect", connect, allow_zero=True)
     if connect >= 1.0:
         raise ValueError(f"connect must be in [0, 1), got {connect!r}")
-    if isinstance(dense_limit, bool) or not isinstance(dense_limit, numbers.Integral):
-        raise ValueError(f"dense_limit must be an integer, got {dense_limit!r}")
+    if not _is_int(dense_limit) or dense_limit < 0:
+        raise ValueError(f"dense_limit must be an integer >= 0, got {dense_limit!r}")
     separation = _check_positive_float("component_separation", component_separation)
     d = int(n_components)
     n = nb.shape[0]
