@@ -267,3 +267,38 @@ def split_by_material(labels, material, min_share: float = 0.15) -> np.ndarray:
         if v >= 0:
             out[i] = seen.setdefault(v, len(seen))
     return out
+
+
+def split_disconnected(labels, neighbors, vectors, tol: float = 0.35,
+                       max_t: float = 2.0) -> np.ndarray:
+    """Split each set into the pieces its members connect into through similar neighbours.
+
+    A sweep is a chain of sections each like the next. Two members of one set belong together
+    only if a path of k-NN links inside the set joins them on which every step changes the
+    section little (rotation, scale, shape, material: ``|V[1:]| <= tol``) and moves it no more
+    than ``max_t`` (in section sizes). Clustering in the embedding can lump unrelated sections
+    (partial loops of a cube and a cylinder at their junction, say); this takes them apart
+    again, and :func:`merge_adjacent_sets` then rejoins the pieces that continue each other.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    lab = np.asarray(labels, dtype=np.int64)
+    nb = np.asarray(neighbors)
+    vec = np.asarray(vectors, dtype=np.float64)
+    N = len(lab)
+    if N == 0 or lab.max() < 0:
+        return lab.copy()
+    change = np.linalg.norm(vec[:, :, 1:], axis=2)
+    rows = np.repeat(np.arange(N), nb.shape[1])
+    cols = nb.ravel()
+    ok = ((lab[rows] == lab[cols]) & (lab[rows] >= 0) & (change.ravel() <= tol)
+          & (vec[:, :, 0].ravel() <= max_t))
+    g = coo_matrix((np.ones(int(ok.sum())), (rows[ok], cols[ok])), shape=(N, N))
+    _, comp = connected_components(g, directed=False)
+    out = np.full(N, -1, dtype=np.int64)
+    seen = {}
+    for i in range(N):
+        if lab[i] >= 0:
+            out[i] = seen.setdefault((int(lab[i]), int(comp[i])), len(seen))
+    return out

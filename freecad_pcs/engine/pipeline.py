@@ -39,6 +39,7 @@ class AnalysisParams:
     lle_reg: float = 1e-3
     merge_tol: float = 0.25
     min_set_size: int = 5
+    min_set_share: float = 0.025
     max_turn_deg: float = 20.0
     describe_sweeps: bool = True
     duplicate_eps: float = 0.05
@@ -207,15 +208,17 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
 
     from freecad_pcs.engine.merging import (dissolve_small_sets, merge_adjacent_sets,
                                             merge_coaxial_sets, reject_incoherent_sets,
-                                            split_by_material)
+                                            split_by_material, split_disconnected)
 
     desc_in = _subset(desc, keep)
 
     rejected_log = []
 
     def merged(lab, log=None):
+        lab = split_disconnected(lab, graph_in.neighbors, graph_in.vectors)
+        lab = dissolve_small_sets(lab, 2)
         lab = merge_adjacent_sets(lab, graph_in.neighbors, graph_in.vectors, tol=params.merge_tol)
-        lab = merge_coaxial_sets(lab, desc_in, sp)
+        lab = merge_coaxial_sets(lab, desc_in, sp, min_size=3)
         lab = split_by_material(lab, desc_in.material)
         lab, rej = reject_incoherent_sets(lab, graph_in.neighbors, desc_in.normals,
                                           params.max_turn_deg)
@@ -235,6 +238,9 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
     if params.merge_tol > 0:
         labels_in = merged(labels_ap, rejected_log)
     # renumber sets by size (largest first), ties by first section: stable ids
+    # sets smaller than min_set_size, or than min_set_share of the sections, are fragments
+    min_size = max(params.min_set_size, int(np.ceil(params.min_set_share * n)))
+
     def to_all(lab_kept):
         """Labels of the kept representatives -> labels of all sections (copies included)."""
         mapping = _size_order(lab_kept)
@@ -242,7 +248,7 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
         kp = kpos[rpos]
         return np.where(kp >= 0, lk[np.maximum(kp, 0)], -1)
 
-    labels = _renumber_by_size(dissolve_small_sets(to_all(labels_in), params.min_set_size))
+    labels = _renumber_by_size(dissolve_small_sets(to_all(labels_in), min_size))
     result.labels = labels
     result.sets = build_sets(result, labels)
     alts = []
@@ -254,7 +260,7 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
         if tuple(lab.tolist()) in seen_alt:
             continue
         seen_alt.add(tuple(lab.tolist()))
-        full = _renumber_by_size(dissolve_small_sets(to_all(lab), params.min_set_size))
+        full = _renumber_by_size(dissolve_small_sets(to_all(lab), min_size))
         alts.append({"n_sets": int(full.max() + 1), "silhouette": _silhouette(
             emb.Y, full[reps[keep]]), "ap_sets": int(alt["n_sets"]), "labels": full.tolist()})
     result.alternatives = alts

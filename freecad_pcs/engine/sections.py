@@ -40,7 +40,7 @@ class SectionParams:
     max_iterations: int = 20
     tol_deg: float = 0.5
     dev_tol_deg: float = 10.0
-    jump_tol_deg: float = 60.0
+    jump_tol_deg: float = 150.0
     min_points: int = 6
     min_spread: float = 0.01
     tie_error: float = 2e-4

@@ -1,0 +1,312 @@
+"""Profile sketches: a PROFILE dict drawn as a Sketcher::SketchObject a designer can edit.
+
+A ``circle`` primitive becomes one circle with a ``Radius`` constraint and a fixed centre
+(``CenterX``/``CenterY`` distances from the sketch origin, or coincidence with an axis when a
+coordinate is zero). A ``polygon`` primitive becomes lines and arcs joined by ``Coincident``
+constraints (``Tangent`` where a line runs smoothly into an arc, as in a slot),
+``Horizontal``/``Vertical`` lines where they are, a ``Radius<k>`` on every arc (``Radius`` when
+there is one) and the first vertex fixed; a ``rectangle`` gets ``Width`` and ``Height``
+distance constraints (and perpendicular sides when it is turned in its plane), so it is fully
+constrained. Anything else is one B-spline: the engine's poles/knots/multiplicities when
+they fit the profile's points, otherwise a cubic interpolation of ``points2d``.
+
+Named constraints are the redesign handles: ``sketch.setDatum("Radius", 12.0)`` then
+``doc.recompute()`` changes the solid built on the sketch.
+
+Constraints are added one at a time and each is kept only if the sketch still solves without
+moving away from the measured profile: a constraint made redundant by the others (the second
+horizontal side of a slot with equal radii) or contradicting noisy data is left out, never the
+geometry. The dynamic property ``PcsProfile`` records what was drawn.
+"""
+
+from __future__ import annotations
+
+import math
+
+import FreeCAD
+import numpy as np
+import Part
+import Sketcher
+
+from freecad_pcs.cad import geometry
+from freecad_pcs.cad.geometry import vec
+
+#: Largest gap between consecutive polygon segments accepted, as a fraction of profile size.
+CHAIN_TOLERANCE = 0.05
+
+#: Largest move of a vertex by the solver accepted, as a fraction of profile size.
+SOLVER_TOLERANCE = 0.01
+
+_Z = FreeCAD.Vector(0, 0, 1)
+
+
+def make_profile_sketch(doc, profile: dict, name: str = "Profile", constrain: bool = True):
+    """Create a sketch of a PROFILE on its plane; return the SketchObject.
+
+    Parameters
+    ----------
+    doc : FreeCAD document
+    profile : dict
+        ``plane``, ``closed``, ``points2d``, ``bspline``, ``primitive`` (``docs/result-schema.md``).
+    name : str
+        Object name (FreeCAD makes it unique) and label.
+    constrain : bool
+        Add constraints and dimensions to primitives (True) or draw bare geometry.
+
+    Raises
+    ------
+    ValueError
+        The profile has no plane, or neither a usable primitive nor B-spline nor points.
+    """
+    if not isinstance(profile, dict) or not profile.get("plane"):
+        raise ValueError("profile has no plane")
+    placement = geometry.plane_placement(profile["plane"])
+    sk = doc.addObject("Sketcher::SketchObject", name)
+    try:
+        sk.Label = name
+        sk.Placement = placement
+        drawn = fill_sketch(sk, profile, constrain)
+        sk.addProperty("App::PropertyString", "PcsProfile", "PCS",
+                       "What the profile was drawn as (freecad-pcs)")
+        sk.PcsProfile = drawn
+        sk.setEditorMode("PcsProfile", 1)
+    except BaseException:
+        doc.removeObject(sk.Name)
+        raise
+    return sk
+
+
+def fill_sketch(sk, profile: dict, constrain: bool = True) -> str:
+    """Draw ``profile`` into an empty sketch; return what was drawn.
+
+    One of ``"circle"``, ``"rectangle"``, ``"slot"``, ``"polygon"``, ``"bspline"``
+    (poles used) or ``"bspline-interpolated"``; ``"+free"`` is appended when the solver
+    rejected the dimensions and only coincidences were kept.
+    """
+    prim = profile.get("primitive") or {}
+    closed = bool(profile.get("closed", True))
+    size = geometry.profile_size(profile)
+    kind = prim.get("type")
+    if kind in ("circle", "polygon"):
+        try:
+            plan = _circle_plan(prim) if kind == "circle" else _polygon_plan(prim, closed, size)
+        except (ValueError, KeyError, TypeError, IndexError) as exc:
+            FreeCAD.Console.PrintWarning(
+                f"{sk.Label}: {kind} primitive unusable ({exc}); drawing a B-spline\n")
+        else:
+            return _draw(sk, plan, size, constrain)
+    curve, how = geometry.profile_bspline(profile)
+    sk.addGeometry(curve, False)
+    return "bspline" if how == "poles" else "bspline-interpolated"
+
+
+# -- plans: geometry plus the constraints that describe it ----------------------------------
+
+
+class _Plan:
+    """Geometry to add and constraints in two levels: joins (always) and dimensions."""
+
+    def __init__(self, name):
+        self.name = name
+        self.geometry = []  # Part geometries, sketch coordinates
+        self.ends = []  # (start_pos, end_pos) of each geometry in the segment's direction
+        self.points = []  # (start (2,), end (2,)) of each segment, for the chaining
+        self.joins = []  # Sketcher.Constraint factories: (kind, args...)
+        self.dims = []  # (name or None, kind, args...)
+        self.fixed = None  # (geo, pos, (u, v)) point fixed to the origin by distances
+
+
+def _circle_plan(prim: dict) -> _Plan:
+    c = [float(x) for x in prim["center2d"]]
+    r = float(prim["radius"])
+    if not (r > 0 and math.isfinite(r)):
+        raise ValueError(f"circle radius must be > 0, got {r}")
+    plan = _Plan("circle")
+    plan.geometry.append(Part.Circle(vec(c), _Z, r))
+    plan.ends.append((3, 3))
+    plan.dims.append(("Radius", "Radius", 0, r))
+    plan.fixed = (0, 3, c)
+    return plan
+
+
+def _polygon_plan(prim: dict, closed: bool, size: float) -> _Plan:
+    segs = prim.get("segments") or []
+    if not segs:
+        raise ValueError("polygon has no segments")
+    plan = _Plan(str(prim.get("name") or "polygon"))
+    n_arcs = sum(1 for s in segs if s.get("type") == "arc")
+    arc_no = 0
+    lines = []
+    for i, s in enumerate(segs):
+        start = np.asarray(s["start"], dtype=np.float64).reshape(2)
+        end = np.asarray(s["end"], dtype=np.float64).reshape(2)
+        if s.get("type") == "line":
+            if np.linalg.norm(end - start) <= 1e-9 * size:
+                raise ValueError(f"segment {i} is a zero-length line")
+            plan.geometry.append(Part.LineSegment(vec(start), vec(end)))
+            plan.ends.append((1, 2))
+            d = end - start
+            length = float(np.linalg.norm(d))
+            if abs(d[1]) <= geometry.AXIS_TOLERANCE * length:
+                plan.dims.append((None, "Horizontal", i))
+            elif abs(d[0]) <= geometry.AXIS_TOLERANCE * length:
+                plan.dims.append((None, "Vertical", i))
+            lines.append((i, length, d / length))
+        elif s.get("type") == "arc":
+            center = np.asarray(s["center"], dtype=np.float64).reshape(2)
+            r = float(s.get("radius") or np.linalg.norm(start - center))
+            if not r > 0:
+                raise ValueError(f"segment {i}: arc radius must be > 0, got {r}")
+            a0, a1, rev = geometry.arc_angles(center, start, end, bool(s.get("ccw", True)))
+            plan.geometry.append(Part.ArcOfCircle(Part.Circle(vec(center), _Z, r), a0, a1))
+            plan.ends.append((2, 1) if rev else (1, 2))
+            arc_no += 1
+            plan.dims.append(("Radius" if n_arcs == 1 else f"Radius{arc_no}", "Radius", i, r))
+        else:
+            raise ValueError(f"segment {i}: unknown type {s.get('type')!r}")
+        plan.points.append((start, end))
+    count = len(segs)
+    pairs = [(i, i + 1) for i in range(count - 1)]
+    if closed and count > 1:
+        pairs.append((count - 1, 0))
+    for i, j in pairs:
+        gap = float(np.linalg.norm(plan.points[i][1] - plan.points[j][0]))
+        if gap > CHAIN_TOLERANCE * size:
+            raise ValueError(f"segments {i} and {j} do not meet (gap {gap:.4g})")
+        join = (i, plan.ends[i][1], j, plan.ends[j][0])
+        smooth = "arc" in (segs[i].get("type"), segs[j].get("type")) and _tangent_join(
+            segs[i], segs[j])
+        plan.joins.append((("Tangent",) + join if smooth else None, ("Coincident",) + join))
+    if plan.name == "rectangle" and len(lines) == 4 and count == 4:
+        _rectangle_dims(plan, prim, lines)
+    plan.fixed = (0, plan.ends[0][0], [float(x) for x in plan.points[0][0]])
+    return plan
+
+
+def _direction(seg: dict, at_end: bool) -> np.ndarray:
+    """Unit direction of travel of a segment at its start or end point."""
+    start = np.asarray(seg["start"], dtype=np.float64)
+    end = np.asarray(seg["end"], dtype=np.float64)
+    if seg.get("type") == "line":
+        d = end - start
+    else:
+        rho = (end if at_end else start) - np.asarray(seg["center"], dtype=np.float64)
+        d = np.array([-rho[1], rho[0]]) * (1.0 if seg.get("ccw", True) else -1.0)
+    return d / max(float(np.linalg.norm(d)), 1e-300)
+
+
+def _tangent_join(a: dict, b: dict, max_degrees: float = 1.0) -> bool:
+    """True if segment ``a`` runs into ``b`` without a corner (G1 within ``max_degrees``)."""
+    da, db = _direction(a, True), _direction(b, False)
+    return float(da @ db) > math.cos(math.radians(max_degrees))
+
+
+def _rectangle_dims(plan: _Plan, prim: dict, lines) -> None:
+    axis_aligned = sum(1 for d in plan.dims if d[1] in ("Horizontal", "Vertical")) == 4
+    if not axis_aligned:
+        plan.dims = [d for d in plan.dims if d[1] not in ("Horizontal", "Vertical")]
+        plan.dims += [(None, "Perpendicular", k, k + 1) for k in range(3)]
+    (i0, l0, _), (i1, l1, _) = lines[0], lines[1]
+    width, height = prim.get("width"), prim.get("height")
+    names = ("Width", "Height")
+    if isinstance(width, (int, float)) and isinstance(height, (int, float)):
+        if abs(l0 - float(height)) < abs(l0 - float(width)):
+            names = ("Height", "Width")
+        wanted = {"Width": float(width), "Height": float(height)}
+        v0, v1 = wanted[names[0]], wanted[names[1]]
+        if abs(v0 - l0) > 0.05 * l0 or abs(v1 - l1) > 0.05 * l1:
+            v0, v1 = l0, l1  # the stated sizes do not fit the drawn sides: keep the drawing
+    else:
+        v0, v1 = l0, l1
+    plan.dims.append((names[0], "Distance", i0, v0))
+    plan.dims.append((names[1], "Distance", i1, v1))
+
+
+# -- drawing --------------------------------------------------------------------------------
+
+
+def _fixed_point_constraints(geo: int, pos: int, point, size: float) -> list:
+    u, v = (float(x) for x in point)
+    eps = 1e-9 * size
+    if abs(u) <= eps and abs(v) <= eps:
+        return [(None, "Coincident", geo, pos, -1, 1)]
+    out = []
+    for axis_name, value, axis_geo, label in (("DistanceX", u, -2, "X"), ("DistanceY", v, -1,
+                                                                           "Y")):
+        if abs(value) <= eps:
+            out.append((None, "PointOnObject", geo, pos, axis_geo))
+        elif value > 0:
+            out.append((label, axis_name, -1, 1, geo, pos, value))
+        else:  # a positive distance from the point to the origin
+            out.append((label, axis_name, geo, pos, -1, 1, -value))
+    return out
+
+
+def _endpoints(sk) -> np.ndarray:
+    pts = []
+    for g in sk.Geometry:
+        if hasattr(g, "StartPoint"):
+            pts += [g.StartPoint, g.EndPoint]
+        if hasattr(g, "Center"):
+            pts.append(g.Center)
+    return np.array([(p.x, p.y) for p in pts], dtype=np.float64).reshape(-1, 2)
+
+
+def _try(sk, entry, before, size) -> bool:
+    """Add one constraint; keep it if the sketch still solves without moving. Return kept."""
+    name, kind, args = entry[0], entry[1], entry[2:]
+    index = sk.addConstraint(Sketcher.Constraint(kind, *args))
+    status = sk.solve()
+    if status == 0 and _shift(sk, before) <= SOLVER_TOLERANCE * size:
+        if name:
+            sk.renameConstraint(index, name)
+        return True
+    sk.delConstraint(index)
+    sk.solve()
+    return False
+
+
+def _shift(sk, before) -> float:
+    after = _endpoints(sk)
+    if after.shape != before.shape:
+        return float("inf")
+    return float(np.abs(after - before).max()) if len(before) else 0.0
+
+
+def _draw(sk, plan: _Plan, size: float, constrain: bool) -> str:
+    """Add the plan's geometry and, one by one, the constraints the solver accepts.
+
+    Joins first (tangent where the profile is smooth there, else coincident), then the
+    dimensions and orientations, then the fixed point. A constraint that makes the sketch
+    redundant, conflicting or moves it (more than :data:`SOLVER_TOLERANCE`) is dropped; a
+    dropped join leaves the sketch with its bare geometry (``"+free"``).
+    """
+    for g in plan.geometry:
+        sk.addGeometry(g, False)
+    if not constrain:
+        return plan.name
+    before = _endpoints(sk)
+    complete = True
+    for primary, fallback in plan.joins:
+        if primary is not None and _try(sk, (None, *primary), before, size):
+            continue
+        complete &= _try(sk, (None, *fallback), before, size)
+    if not complete:
+        FreeCAD.Console.PrintWarning(
+            f"{sk.Label}: the solver rejected the joins of the {plan.name}; "
+            "keeping its geometry unconstrained\n")
+        for i in reversed(range(len(sk.Constraints))):
+            sk.delConstraint(i)
+        return plan.name + "+free"
+    fixed = []
+    if plan.fixed is not None:
+        geo, pos, point = plan.fixed
+        prefix = "Center" if plan.name == "circle" else None
+        fixed = [((prefix + f[0]) if prefix and f[0] else None, *f[1:])
+                 for f in _fixed_point_constraints(geo, pos, point, size)]
+    dropped = [e for e in plan.dims + fixed if not _try(sk, e, before, size)]
+    if dropped:
+        FreeCAD.Console.PrintLog(
+            f"{sk.Label}: {len(dropped)} redundant or conflicting constraints left out: "
+            f"{', '.join(e[1] for e in dropped)}\n")
+    return plan.name

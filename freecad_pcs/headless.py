@@ -1,0 +1,507 @@
+"""The whole job without a GUI: mesh in, .FCStd (+ STEP, report, pictures) out.
+
+:func:`run_reconstruct` and :func:`run_demo` are what ``python -m freecad_pcs reconstruct`` and
+``... demo`` call. Inside FreeCAD (``freecadcmd`` or the GUI's Python console: ``FreeCAD`` is
+imported already) they do the work in this process. From plain Python they find FreeCAD's
+command-line binary (:func:`freecad_pcs.cad.env.find_freecadcmd`) and run themselves in it:
+
+- the job's arguments go in a JSON file named by ``$PCS_HEADLESS_JOB``; a small bootstrap
+  script (the script is the only argument: ``-M DIR`` before a script crashes freecadcmd 0.20,
+  and none is needed because the bootstrap puts the repository on ``sys.path`` itself);
+- ``HOME`` (and the XDG folders) point to a fresh temporary folder: FreeCAD writes its
+  settings there on every start, and the user's own are never touched;
+- freecadcmd's exit status says nothing (0 even when the script raised): the bootstrap writes
+  a result file (exit code, error, report) and ends with ``os._exit``; only that file is
+  trusted.
+
+Exit codes: 0 success, 1 internal error, 2 bad input or FreeCAD missing (a one-line reason on
+stderr).
+
+``PCS_HEADLESS_TIMEOUT`` (seconds) bounds the freecadcmd run; ``PCS_VERBOSE=1`` (or an INFO
+root logger) shows freecadcmd's own output and the stages.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+log = logging.getLogger(__name__)
+
+EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT = 0, 1, 2
+
+#: Environment variable naming the job file of a freecadcmd run.
+JOB_ENV = "PCS_HEADLESS_JOB"
+
+INSTALL_HINT = ("FreeCAD's command-line binary (freecadcmd) was not found: install FreeCAD "
+                "(Debian/Ubuntu: sudo apt-get install freecad; or `make setup`), or set "
+                "PCS_FREECADCMD to the binary")
+
+
+class BadInput(Exception):
+    """A user error (missing file, unreadable mesh, unknown sample): exit status 2."""
+
+
+# -- public entry points --------------------------------------------------------------------
+
+
+def run_reconstruct(mesh_path, out_fcstd, step=None, report=None, seeds=500,
+                    random_seed=0) -> int:
+    """Analyse a mesh, build the features, save ``out_fcstd``; return an exit code.
+
+    Parameters
+    ----------
+    mesh_path : str, a mesh FreeCAD's Mesh module reads (STL, OBJ, PLY, OFF...)
+    out_fcstd : str, the FreeCAD document written
+    step : str, optional, also export the part as STEP
+    report : str, optional, write report.json (sets, parameters, deviation, timings, volumes)
+    seeds, random_seed : int, engine parameters
+    """
+    job = {"task": "reconstruct", "mesh": _abs(mesh_path), "out": _abs(out_fcstd),
+           "step": _abs(step), "report": _abs(report), "seeds": int(seeds),
+           "random_seed": int(random_seed)}
+    return _dispatch(job)
+
+
+def run_demo(out_dir, sample="tee", seeds=400) -> int:
+    """The whole job on a built-in sample part, into ``out_dir``; return an exit code.
+
+    Writes ``<sample>.stl`` (the sample mesh), ``part.FCStd``, ``part.step``, ``report.json``,
+    ``result.json`` (the engine's), ``sections.csv`` (resampled sections per set),
+    ``sets.png`` (the mesh with its sets) and ``part.png`` (the built part, drawn from its
+    tessellation with matplotlib: freecadcmd has no 3D view).
+    """
+    job = {"task": "demo", "out_dir": _abs(out_dir), "sample": str(sample),
+           "seeds": int(seeds), "random_seed": 0}
+    return _dispatch(job)
+
+
+def _abs(path):
+    return None if path is None else os.path.abspath(str(path))
+
+
+def _verbose() -> bool:
+    return os.environ.get("PCS_VERBOSE") == "1" or logging.getLogger().isEnabledFor(logging.INFO)
+
+
+def _dispatch(job: dict) -> int:
+    began = time.perf_counter()
+    job["verbose"] = _verbose()
+    if "FreeCAD" in sys.modules:
+        outcome = run_job_here(job)
+    else:
+        outcome = run_job_in_freecadcmd(job)
+    code = int(outcome.get("exit", EXIT_INTERNAL))
+    if code != EXIT_OK:
+        sys.stderr.write(f"freecad-pcs: {outcome.get('error') or 'failed'}\n")
+        return code
+    rep = outcome.get("report") or {}
+    for warning in rep.get("warnings", []):
+        sys.stderr.write(f"freecad-pcs: warning: {warning}\n")
+    print(summary_line(rep, time.perf_counter() - began))
+    return code
+
+
+def summary_line(rep: dict, seconds: float) -> str:
+    """Return the one line printed after a successful run."""
+    part = rep.get("part") or {}
+    dev = rep.get("deviation") or {}
+    built = sum(1 for s in rep.get("sets", []) if s.get("feature"))
+    text = f"{os.path.basename(rep.get('mesh', ''))}: {len(rep.get('sets', []))} sets, "
+    text += f"{built} features"
+    if part.get("volume") is not None:
+        text += f", part volume {part['volume']:.6g}"
+    if dev.get("rms") is not None:
+        text += f", deviation RMS {dev['rms']:.3g} max {dev['max']:.3g}"
+    return text + f" in {seconds:.1f} s -> {rep.get('out')}"
+
+
+# -- running in freecadcmd ------------------------------------------------------------------
+
+BOOTSTRAP = r'''
+# freecad-pcs headless bootstrap, run by freecadcmd (written by freecad_pcs/headless.py).
+import json, os, sys, traceback
+_done = globals().get("_pcs_done")
+if not _done:
+    _pcs_done = True
+    _job = {}
+    try:
+        with open(os.environ["PCS_HEADLESS_JOB"], encoding="utf-8") as _fh:
+            _job = json.load(_fh)
+        if _job["repo"] not in sys.path:
+            sys.path.insert(0, _job["repo"])
+        from freecad_pcs.cad.env import ensure_engine_path
+        ensure_engine_path()
+        from freecad_pcs import headless
+        headless.run_job_here(_job)
+    except BaseException:
+        try:
+            with open(_job.get("result") or os.environ["PCS_HEADLESS_JOB"] + ".result", "w",
+                      encoding="utf-8") as _fh:
+                json.dump({"exit": 1, "error": "bootstrap failed: "
+                           + traceback.format_exc().strip().splitlines()[-1],
+                           "traceback": traceback.format_exc()}, _fh)
+        except BaseException:
+            pass
+    finally:
+        sys.stdout.flush()
+        os._exit(0)
+'''
+
+
+def _repo_root() -> str:
+    return os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def run_job_in_freecadcmd(job: dict) -> dict:
+    """Run ``job`` in a freecadcmd child process; return its outcome (the result file)."""
+    from freecad_pcs.cad.env import find_freecadcmd
+
+    exe = find_freecadcmd()
+    if exe is None:
+        return {"exit": EXIT_BAD_INPUT, "error": INSTALL_HINT}
+    tmp = tempfile.mkdtemp(prefix="pcs-headless-")
+    try:
+        job = {**job, "repo": _repo_root(), "result": os.path.join(tmp, "result.json")}
+        job_path = os.path.join(tmp, "job.json")
+        with open(job_path, "w", encoding="utf-8") as fh:
+            json.dump(job, fh)
+        script = os.path.join(tmp, "pcs_headless_bootstrap.py")
+        with open(script, "w", encoding="utf-8") as fh:
+            fh.write(BOOTSTRAP)
+        home = os.path.join(tmp, "home")
+        os.makedirs(home)
+        env = dict(os.environ)
+        for name in ("FREECAD_USER_HOME", "FREECAD_USER_DATA", "FREECAD_USER_CONFIG"):
+            env.pop(name, None)
+        env.update({
+            JOB_ENV: job_path, "HOME": home, "XDG_CONFIG_HOME": os.path.join(home, ".config"),
+            "XDG_DATA_HOME": os.path.join(home, ".local", "share"),
+            "XDG_CACHE_HOME": os.path.join(home, ".cache"), "MPLBACKEND": "Agg",
+            "PYTHONPATH": os.pathsep.join(
+                [job["repo"]] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]),
+        })
+        timeout = os.environ.get("PCS_HEADLESS_TIMEOUT")
+        verbose = bool(job.get("verbose"))
+        log.info("running %s %s", exe, script)
+        try:
+            proc = subprocess.run(
+                [exe, script], env=env, cwd=tmp, stdin=subprocess.DEVNULL,
+                stdout=None if verbose else subprocess.PIPE,
+                stderr=None if verbose else subprocess.STDOUT,
+                timeout=float(timeout) if timeout else None, check=False)
+        except subprocess.TimeoutExpired:
+            return {"exit": EXIT_INTERNAL, "error": f"freecadcmd timed out after {timeout} s"}
+        except OSError as exc:
+            return {"exit": EXIT_BAD_INPUT, "error": f"cannot run {exe}: {exc}"}
+        try:
+            with open(job["result"], encoding="utf-8") as fh:
+                outcome = json.load(fh)
+        except (OSError, ValueError):
+            tail = ""
+            if proc.stdout:
+                lines = proc.stdout.decode("utf-8", "replace").strip().splitlines()
+                tail = "; ".join(lines[-5:])
+            detail = f": {tail}" if tail else ""
+            return {"exit": EXIT_INTERNAL,
+                    "error": f"{exe} wrote no result (exit {proc.returncode}){detail}"}
+        if outcome.get("traceback") and verbose:
+            sys.stderr.write(outcome["traceback"])
+        return outcome
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+# -- inside FreeCAD -------------------------------------------------------------------------
+
+
+def run_job_here(job: dict) -> dict:
+    """Run ``job`` in this process (FreeCAD importable); write ``job["result"]`` if named.
+
+    Returns ``{"exit": code, "error": str or None, "report": dict or None}``.
+    """
+    import traceback
+
+    if job.get("verbose"):
+        logging.basicConfig(level=logging.INFO, stream=sys.__stderr__,
+                            format="freecad-pcs: %(message)s")
+    try:
+        if job["task"] == "reconstruct":
+            report = reconstruct(job)
+        elif job["task"] == "demo":
+            report = demo(job)
+        else:
+            raise BadInput(f"unknown task {job['task']!r}")
+        outcome = {"exit": EXIT_OK, "error": None, "report": report}
+    except BadInput as exc:
+        outcome = {"exit": EXIT_BAD_INPUT, "error": str(exc), "report": None}
+    except Exception as exc:  # noqa: BLE001 - the outcome carries it to the caller
+        from freecad_pcs.engine.types import MeshError
+
+        if isinstance(exc, MeshError):
+            code, error = EXIT_BAD_INPUT, str(exc)
+        else:
+            code, error = EXIT_INTERNAL, f"internal error: {type(exc).__name__}: {exc}"
+        outcome = {"exit": code, "error": error, "report": None,
+                   "traceback": traceback.format_exc()}
+    if job.get("result"):
+        tmp = job["result"] + ".tmp"
+        with open(tmp, "w", encoding="utf-8") as fh:
+            json.dump(outcome, fh, indent=1, default=_json_default)
+        os.replace(tmp, job["result"])
+    return outcome
+
+
+def _json_default(obj):
+    try:
+        import numpy as np
+
+        if isinstance(obj, np.generic):
+            return obj.item()
+        if isinstance(obj, np.ndarray):
+            return obj.tolist()
+    except ImportError:
+        pass
+    return str(obj)
+
+
+def _check_out(path, what):
+    if path is None:
+        return
+    folder = os.path.dirname(path) or "."
+    if not os.path.isdir(folder):
+        raise BadInput(f"{what} folder does not exist: {folder}")
+
+
+def reconstruct(job: dict, extras: dict | None = None) -> dict:
+    """Inside FreeCAD: the reconstruct job; returns the report (also written if asked).
+
+    ``extras`` (demo): ``{"sets_png", "part_png", "result_json", "sections_csv"}`` paths.
+    """
+    import FreeCAD
+    import Mesh
+
+    from freecad_pcs.cad import build, deviation, make, objects
+
+    extras = extras or {}
+    t_all = time.perf_counter()
+    timings: dict = {}
+    warnings: list = []
+    mesh_path = job["mesh"]
+    if not os.path.isfile(mesh_path):
+        raise BadInput(f"mesh file not found: {mesh_path}")
+    for key, what in (("out", "output"), ("step", "STEP"), ("report", "report")):
+        _check_out(job.get(key), what)
+    if not str(job["out"]).lower().endswith(".fcstd"):
+        raise BadInput(f"the output must be a .FCStd file: {job['out']}")
+
+    t = time.perf_counter()
+    try:
+        mesh = Mesh.Mesh(mesh_path)
+    except Exception as exc:  # noqa: BLE001 - FreeCAD raises Base.FreeCADError and others
+        raise BadInput(f"cannot read mesh {mesh_path}: {exc}") from None
+    if mesh.CountFacets == 0:
+        raise BadInput(f"no triangles in {mesh_path} (empty or unreadable mesh)")
+    timings["load"] = time.perf_counter() - t
+
+    doc = FreeCAD.newDocument("PcsReconstruct")
+    try:
+        mesh_obj = doc.addObject("Mesh::Feature", "Mesh")
+        mesh_obj.Mesh = mesh
+        mesh_obj.Label = os.path.splitext(os.path.basename(mesh_path))[0]
+
+        t = time.perf_counter()
+        log.info("analysing %s (%d facets)", mesh_path, mesh.CountFacets)
+        analysis = make.make_analysis(doc, mesh_obj, {"Seeds": job["seeds"],
+                                                      "RandomSeed": job["random_seed"]})
+        timings["analysis"] = time.perf_counter() - t
+
+        t = time.perf_counter()
+        set_objs = make.make_sets(doc, analysis)
+        timings["sets"] = time.perf_counter() - t
+
+        t = time.perf_counter()
+        log.info("building features of %d sets", len(set_objs))
+        built = build.build_features(doc, set_objs, fuse=True)
+        doc.recompute()
+        timings["build"] = time.perf_counter() - t
+        shape = build.part_shape(built)
+        if shape is None:
+            warnings.append("no feature could be built (no set has a buildable kind); "
+                            "the document holds the analysis and its sets only")
+
+        t = time.perf_counter()
+        doc.saveAs(job["out"])
+        timings["save"] = time.perf_counter() - t
+
+        if job.get("step"):
+            if shape is not None:
+                t = time.perf_counter()
+                shape.exportStep(job["step"])
+                timings["step"] = time.perf_counter() - t
+            else:
+                warnings.append(f"no part: {job['step']} not written")
+
+        dev = None
+        if shape is not None:
+            t = time.perf_counter()
+            dev = deviation.mesh_deviation(mesh_obj, shape)
+            timings["deviation"] = time.perf_counter() - t
+
+        result = objects.result_dict(analysis)
+        if extras:
+            t = time.perf_counter()
+            _extras(extras, analysis, set_objs, built, shape, warnings)
+            timings["extras"] = time.perf_counter() - t
+        timings["total"] = time.perf_counter() - t_all
+        rep = _report(job, result, set_objs, built, shape, dev, timings, warnings)
+    finally:
+        FreeCAD.closeDocument(doc.Name)
+    if job.get("report"):
+        with open(job["report"], "w", encoding="utf-8") as fh:
+            json.dump(rep, fh, indent=1, default=_json_default)
+            fh.write("\n")
+    return rep
+
+
+def _extras(extras, analysis, set_objs, built, shape, warnings):
+    from freecad_pcs.cad import export, objects
+
+    result = objects.result_of(analysis)
+    if extras.get("result_json"):
+        result.to_json(extras["result_json"])
+    if extras.get("sections_csv"):
+        export.export_csv(extras["sections_csv"], analysis)
+    model = None
+    if extras.get("sets_png"):
+        from freecad_pcs.engine.plot import plot_sets
+
+        model = objects.working_model(analysis)
+        plot_sets(model, result, extras["sets_png"],
+                  title=f"{analysis.Mesh.Label}: {len(result.sets)} sets")
+    if extras.get("part_png"):
+        if shape is None:
+            warnings.append("no part: part.png not drawn")
+        else:
+            from freecad_pcs.cad.deviation import shape_triangles
+            from freecad_pcs.engine.plot import plot_sections
+
+            v, f = shape_triangles(shape, 2e-3 * shape.BoundBox.DiagonalLength)
+            # the part's edges in dark grey, each feature's profile sketches in its set colour
+            curves = [([(p.x, p.y, p.z) for p in e.discretize(Deflection=0.01 * shape.BoundBox
+                                                                 .DiagonalLength)],
+                        False, "#333333", 0.6) for e in shape.Edges]
+            colors = {obj.SetId: obj.Color for obj in set_objs}
+            for key, entry in built.items():
+                if key == "fused" or entry.get("feature") is None:
+                    continue
+                for sk in entry["sketches"]:
+                    for e in sk.Shape.Edges:
+                        pts = [(p.x, p.y, p.z) for p in e.discretize(Number=64)]
+                        curves.append((pts, False, colors.get(key, "#1f5fbf"), 2.0))
+            n_feat = sum(1 for k, e in built.items() if k != "fused" and e.get("feature"))
+            plot_sections(v, f, curves, extras["part_png"],
+                          title=f"built part: {n_feat} features, volume {shape.Volume:.5g}")
+
+
+def _params_summary(params: dict) -> dict:
+    out = {}
+    for key, value in (params or {}).items():
+        if key in ("profile", "profiles", "path", "evidence"):
+            continue
+        if isinstance(value, (int, float, str, bool)) or (
+                isinstance(value, list) and len(value) <= 4
+                and all(isinstance(x, (int, float)) for x in value)):
+            out[key] = value
+    profiles = ([params["profile"]] if isinstance(params.get("profile"), dict) else []) + [
+        p for p in params.get("profiles") or [] if isinstance(p, dict)]
+    if profiles:
+        prims = []
+        for p in profiles:
+            prim = p.get("primitive") or {}
+            entry = {"type": prim.get("type") or "bspline", "closed": bool(p.get("closed"))}
+            for k in ("radius", "width", "height", "name"):
+                if k in prim:
+                    entry[k] = prim[k]
+            prims.append(entry)
+        out["profiles"] = prims
+    if params.get("path"):
+        out["path_points"] = len(params["path"])
+    return out
+
+
+def _report(job, result, set_objs, built, shape, dev, timings, warnings) -> dict:
+    import FreeCAD
+
+    sets = []
+    for obj in set_objs:
+        entry = built.get(obj.SetId) or {}
+        feat = entry.get("feature")
+        params = json.loads(obj.ParamsJson or "{}")
+        sets.append({
+            "id": obj.SetId, "kind": obj.Kind, "material": obj.Material,
+            "n_sections": obj.SectionCount, "enabled": bool(obj.Enabled),
+            "ambiguous_with": list(obj.AmbiguousWith), "color": obj.Color,
+            "params": _params_summary(params),
+            "feature": feat.Label if feat is not None else None,
+            "feature_type": feat.TypeId if feat is not None else None,
+            "built_as": entry.get("built_as"),
+            "volume": (float(sum(x.Volume for x in feat.Shape.Solids))
+                       if feat is not None and feat.Shape.Solids else None),
+            "error": entry.get("error"),
+        })
+    part = None
+    if shape is not None:
+        bb = shape.BoundBox
+        part = {"volume": float(shape.Volume), "area": float(shape.Area),
+                "solids": len(shape.Solids), "valid": bool(shape.isValid()),
+                "bbox": [bb.XMin, bb.YMin, bb.ZMin, bb.XMax, bb.YMax, bb.ZMax],
+                "object": built["fused"].Label if built.get("fused") is not None else None}
+    return {
+        "mesh": job["mesh"], "out": job["out"], "step": job.get("step"),
+        "freecad_version": ".".join(FreeCAD.Version()[:3]),
+        "params": result.get("params", {}), "summary": result.get("summary", {}),
+        "sets": sets, "part": part,
+        "deviation": dev.summary() if dev is not None else None,
+        "timings": {"engine": result.get("timings", {}),
+                    **{k: round(v, 3) for k, v in timings.items()}},
+        "warnings": warnings,
+    }
+
+
+def demo(job: dict) -> dict:
+    """Inside FreeCAD: the demo job (sample mesh written first, then reconstruct + pictures)."""
+    from freecad_pcs.engine.samples import make_sample
+
+    out_dir = job["out_dir"]
+    try:
+        os.makedirs(out_dir, exist_ok=True)
+    except OSError as exc:
+        raise BadInput(f"cannot create {out_dir}: {exc}") from None
+    try:
+        sample = make_sample(job["sample"])
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    stl = os.path.join(out_dir, f"{job['sample']}.stl")
+    sample.mesh.export(stl)
+    sub = {"task": "reconstruct", "mesh": stl, "out": os.path.join(out_dir, "part.FCStd"),
+           "step": os.path.join(out_dir, "part.step"),
+           "report": os.path.join(out_dir, "report.json"), "seeds": job["seeds"],
+           "random_seed": job.get("random_seed", 0)}
+    extras = {"sets_png": os.path.join(out_dir, "sets.png"),
+              "part_png": os.path.join(out_dir, "part.png"),
+              "result_json": os.path.join(out_dir, "result.json"),
+              "sections_csv": os.path.join(out_dir, "sections.csv")}
+    rep = reconstruct(sub, extras)
+    rep["sample"] = {"name": job["sample"], "volume": sample.volume,
+                     "components": [c.name for c in sample.components]}
+    with open(sub["report"], "w", encoding="utf-8") as fh:
+        json.dump(rep, fh, indent=1, default=_json_default)
+        fh.write("\n")
+    return rep
