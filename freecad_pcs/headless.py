@@ -406,7 +406,7 @@ def _extras(extras, analysis, set_objs, built, shape, warnings):
                         pts = [(p.x, p.y, p.z) for p in e.discretize(Number=64)]
                         curves.append((pts, False, colors.get(key, "#1f5fbf"), 2.0))
             n_feat = sum(1 for k, e in built.items() if k != "fused" and e.get("feature"))
-            plot_sections(v, f, curves, extras["part_png"],
+            plot_sections(v, f, curves, extras["part_png"], mesh_alpha=0.9,
                           title=f"built part: {n_feat} features, volume {shape.Volume:.5g}")
 
 

@@ -272,6 +272,7 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
         sweeps = None
     if sweeps is not None and params.describe_sweeps:
         sweeps.describe_sets(result, model)
+    default_selection(result.sets)
     clock.stop()
 
     result.summary.update({
@@ -324,6 +325,39 @@ def _size_order(labels) -> dict:
     size = {u: int((labels == u).sum()) for u in uniq}
     order = sorted(uniq, key=lambda u: (-size[u], first[u]))
     return {u: i for i, u in enumerate(order)}
+
+
+def default_selection(sets: list) -> None:
+    """Mark the sets a reconstruction builds unless the user chooses otherwise (``enabled``).
+
+    Sets that explain the same region (``ambiguous_with``) are different design intents; by
+    default the one with the most evidence is built: the most full (closed) sections first,
+    since only closed profiles make solids, then the most sections (the paper's density
+    criterion, Sec. 7.1). A set whose kind is unknown, or that has no closed section, is not
+    built by default. The user can switch any of them in the ChooseSets panel.
+    """
+    def evidence(st):
+        return (st.get("n_full", 0) + 0.25 * (st.get("n_sections", 0) - st.get("n_full", 0)))
+
+    by_id = {st["id"]: st for st in sets}
+    enabled = set()
+    for st in sorted(sets, key=lambda s: (-evidence(s), s["id"])):
+        reason = "most evidence in its region"
+        ok = True
+        if st.get("kind", "unknown") == "unknown":
+            ok, reason = False, "kind unknown"
+        elif st.get("n_full", 0) == 0:
+            ok, reason = False, "no closed section"
+        else:
+            for other in st.get("ambiguous_with", []) or []:
+                if other in enabled:
+                    ok, reason = False, f"same region as set {other}, which has more evidence"
+                    break
+        st["enabled"] = ok
+        st["default_reason"] = reason
+        if ok:
+            enabled.add(st["id"])
+    del by_id
 
 
 def build_sets(result: PcsResult, labels) -> list:

@@ -25,7 +25,7 @@ def hex_to_rgb(h: str) -> tuple:
     return tuple(int(h[k:k + 2], 16) / 255.0 for k in (0, 2, 4))
 
 
-def _mesh_collection(vertices, faces, max_faces=12000, light=(0.3, -0.5, 0.8)):
+def _mesh_collection(vertices, faces, max_faces=12000, light=(0.3, -0.5, 0.8), alpha=0.35):
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     f = np.asarray(faces)
@@ -38,12 +38,12 @@ def _mesh_collection(vertices, faces, max_faces=12000, light=(0.3, -0.5, 0.8)):
     ld = np.asarray(light, dtype=float)
     ld /= np.linalg.norm(ld)
     shade = 0.55 + 0.35 * np.abs(nrm @ ld)
-    col = np.stack([shade, shade, shade, np.full(len(shade), 0.35)], axis=1)
+    col = np.stack([shade, shade, shade, np.full(len(shade), alpha)], axis=1)
     return Poly3DCollection(tri, facecolors=col, edgecolors="none", linewidths=0)
 
 
 def plot_sections(vertices, faces, curves, path, title="", legend=None, views=((22, -60),
-                  (22, 120)), dpi=110):
+                  (22, 120)), dpi=110, mesh_alpha=0.35):
     """Draw the mesh in grey and each curve in its colour; save a PNG.
 
     Parameters
@@ -65,7 +65,7 @@ def plot_sections(vertices, faces, curves, path, title="", legend=None, views=((
     fig = plt.figure(figsize=(6.2 * len(views), 6.4), dpi=dpi)
     for k, (elev, azim) in enumerate(views):
         ax = fig.add_subplot(1, len(views), k + 1, projection="3d")
-        ax.add_collection3d(_mesh_collection(v, faces))
+        ax.add_collection3d(_mesh_collection(v, faces, alpha=mesh_alpha))
         for pts, closed, color, lw in curves:
             p = np.asarray(pts, dtype=float)
             if closed and len(p) > 2:

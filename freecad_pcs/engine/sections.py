@@ -230,7 +230,7 @@ def _cut_chain(points, normals, start, closed, n, dev_tol, jump_tol,
     # a crease where the angle to the plane steps: the normal turns sharply across a few points
     # and the mean angle to the plane differs on the two sides (another sweep begins; a box
     # corner turns as sharply but keeps the angle, so it stays one section)
-    if k >= 8:
+    if k >= 8 and crease_step is not None:
         w = 3
         if closed:
             dv = np.concatenate([dev[-w:], dev, dev[:w + 1]])
@@ -366,16 +366,12 @@ def iterate_plane(index: SlicingIndex, p: np.ndarray, n0: np.ndarray,
         if res is None:
             break
         pts, nrm, _edges, start, closed = res
-        pts, nrm, start, closed, _cut = _cut_chain(pts, nrm, start, closed, n, dev_tol, jump_tol)
-        if len(pts) < params.min_points:
+        f = _cut_and_fit(pts, nrm, start, closed, n, dev_tol, jump_tol)
+        if f is None or len(f[0]) < params.min_points:
             break
-        w = _segment_weights(pts, closed)
-        if w.sum() <= 0:
-            break
-        n_new, _err_fit, spread, centred = gauss_fit(nrm, w, n)
-        # residual of the normals about the *cutting* plane: the section returned is the one
-        # cut by n, so it is judged against n (the fitted n_new would flatter a tilted cut)
-        err = _cut_error(nrm, w, n, centred)
+        # err: residual of the normals about the *cutting* plane: the section returned is the
+        # one cut by n, so it is judged against n (the fitted n_new would flatter a tilted cut)
+        pts, nrm, closed, w, n_new, spread, centred, err = f
         cur = _Iterate(n=n, points=pts, normals=nrm, closed=closed, error=err, spread=spread,
                        iterations=it, length=float(w.sum()))
         if best is None or _score(cur) < _score(best):
@@ -401,21 +397,47 @@ def iterate_plane(index: SlicingIndex, p: np.ndarray, n0: np.ndarray,
     return best
 
 
+def _cut_and_fit(pts, nrm, start, closed, n, dev_tol, jump_tol):
+    """Cut the chain, fit the Gauss map; returns None or (pts, nrm, closed, w, n_new, spread,
+    centred, err).
+
+    A loop cut only at creases (a sharp trailing edge, a box-like corner where the angle to the
+    plane steps) is also fitted whole: when the whole loop fits the Gauss map nearly as well
+    (error below 3x the cut one plus 1e-4) it is one full section of a loft or extrusion, not
+    two sweeps meeting; at a real junction the other sweep's normals spoil the fit.
+    """
+    def fit(c_pts, c_nrm, c_closed):
+        if len(c_pts) < 3:
+            return None
+        w = _segment_weights(c_pts, c_closed)
+        if w.sum() <= 0:
+            return None
+        n_new, _e, spread, centred = gauss_fit(c_nrm, w, n)
+        return (c_pts, c_nrm, c_closed, w, n_new, spread, centred,
+                _cut_error(c_nrm, w, n, centred))
+
+    a = _cut_chain(pts, nrm, start, closed, n, dev_tol, jump_tol)
+    fa = fit(a[0], a[1], a[3])
+    if closed and a[4]:
+        b = _cut_chain(pts, nrm, start, closed, n, dev_tol, jump_tol, crease_step=None)
+        if b[3]:  # still a whole loop without the crease cuts
+            fb = fit(b[0], b[1], True)
+            if fb is not None and (fa is None or fb[7] <= 3.0 * fa[7] + 1e-4):
+                return fb
+    return fa
+
+
 def _polish(index, p, n, params, dev_tol, jump_tol, it):
     res = index.slice(p, n)
     if res is None:
         return None
     pts, nrm, _edges, start, closed = res
-    pts, nrm, start, closed, _cut = _cut_chain(pts, nrm, start, closed, n, dev_tol, jump_tol)
-    if len(pts) < params.min_points:
+    f = _cut_and_fit(pts, nrm, start, closed, n, dev_tol, jump_tol)
+    if f is None or len(f[0]) < params.min_points:
         return None
-    w = _segment_weights(pts, closed)
-    if w.sum() <= 0:
-        return None
-    _n_new, _e, spread, centred = gauss_fit(nrm, w, n)
-    return _Iterate(n=n, points=pts, normals=nrm, closed=closed,
-                    error=_cut_error(nrm, w, n, centred), spread=spread, iterations=it,
-                    length=float(w.sum()))
+    pts, nrm, closed, w, _n_new, spread, centred, err = f
+    return _Iterate(n=n, points=pts, normals=nrm, closed=closed, error=err, spread=spread,
+                    iterations=it, length=float(w.sum()))
 
 
 def _cut_error(nrm, w, n, centred):
