@@ -214,8 +214,13 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
 
     rejected_log = []
 
+    # the change between neighbouring sections that counts as "the same sweep" grows with the
+    # noise: scale the split tolerance by the typical change over all k-NN links (scans)
+    change = np.linalg.norm(graph_in.vectors[:, :, 1:], axis=2)
+    split_tol = max(0.35, 2.0 * float(np.median(change[:, : max(1, params.neighbors // 2)])))
+
     def merged(lab, log=None):
-        lab = split_disconnected(lab, graph_in.neighbors, graph_in.vectors)
+        lab = split_disconnected(lab, graph_in.neighbors, graph_in.vectors, tol=split_tol)
         lab = dissolve_small_sets(lab, 2)
         lab = merge_adjacent_sets(lab, graph_in.neighbors, graph_in.vectors, tol=params.merge_tol)
         lab = merge_coaxial_sets(lab, desc_in, sp, min_size=3)
@@ -278,6 +283,7 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
     result.summary.update({
         "outliers": int(outlier.sum()),
         "distinct_sections": int(len(reps)),
+        "split_tolerance": split_tol,
         "rejected_sets": rejected_log,
         "unassigned": int(((labels < 0) & ~outlier).sum()),
         "sets": len(result.sets),

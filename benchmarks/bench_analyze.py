@@ -1,0 +1,90 @@
+"""Benchmark of the whole engine (issue 3), never a timed unit test.
+
+    .venv/bin/python benchmarks/bench_analyze.py
+
+1. ``analyze`` on rocker-arm.obj with 900 seeds, end to end, each stage's time
+   (the paper: 1242 s for 889 PCS on a 21,804-vertex rocker arm, its Table 3);
+2. similarity + outliers + embedding + clustering for about 2,000 sections (box_cylinders at
+   200k faces with 2,100 seeds), time per stage and peak memory (tracemalloc + max RSS).
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+import sys
+import time
+import tracemalloc
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.dirname(HERE))
+SHARED = os.path.join(os.path.dirname(os.path.dirname(HERE)), "shared", "data", "meshes")
+
+from freecad_pcs.engine import meshprep  # noqa: E402
+from freecad_pcs.engine.pipeline import AnalysisParams, analyze_mesh  # noqa: E402
+from freecad_pcs.engine.samples import make_benchmark_mesh  # noqa: E402
+from freecad_pcs.engine.sections import compute_sections  # noqa: E402
+from freecad_pcs.engine.seeds import select_seeds  # noqa: E402
+
+
+def whole(path, seeds=900):
+    t = time.perf_counter()
+    res, _ = analyze_mesh(path, AnalysisParams(n_seeds=seeds))
+    total = time.perf_counter() - t
+    tim = res.timings
+    print(f"analyze {os.path.basename(path)} ({seeds} seeds): {total:.2f} s end to end, "
+          f"{len(res.sections)} sections, {len(res.sets)} sets")
+    print("  " + ", ".join(f"{k} {v:.2f}" for k, v in tim.items()))
+    return total, res
+
+
+def back_half(n_target=2000):
+    """The stages after the sections, on ~n_target sections, with peak memory."""
+    mesh = make_benchmark_mesh(200_000)
+    model = meshprep.from_trimesh(mesh)
+    seeds = select_seeds(model, int(n_target * 1.05), 0)
+    secs = compute_sections(model, seeds)
+    # feed the sections straight in: analyze_mesh on a model skips nothing else, so time the
+    # stages through its own clock with a MeshModel input and read the per-stage timings
+    tracemalloc.start()
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    t = time.perf_counter()
+    res = _after_sections(model, secs)
+    dt = time.perf_counter() - t
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    stages = {k: res.timings[k] for k in ("similarity", "outliers", "embedding", "clustering")}
+    print(f"back half on {len(secs)} sections: {sum(stages.values()):.2f} s "
+          f"(similarity {stages['similarity']:.2f}, outliers {stages['outliers']:.2f}, "
+          f"embedding {stages['embedding']:.2f}, clustering {stages['clustering']:.2f}); "
+          f"sweeps {res.timings['sweeps']:.2f} s; wall {dt:.2f} s; "
+          f"peak traced {peak / 2**20:.0f} MiB, max RSS {rss1 / 1024:.0f} MiB "
+          f"(before {rss0 / 1024:.0f} MiB); {len(res.sets)} sets")
+
+
+def _after_sections(model, secs):
+    from freecad_pcs.engine import pipeline
+
+    orig = pipeline.compute_sections
+    pipeline.compute_sections = lambda *a, **k: secs
+    try:
+        res, _ = pipeline.analyze_mesh(model, AnalysisParams(n_seeds=len(secs)))
+    finally:
+        pipeline.compute_sections = orig
+    return res
+
+
+def main():
+    path = os.path.join(SHARED, "rocker-arm.obj")
+    if os.path.exists(path):
+        whole(path)
+    back_half()
+    return 0
+
+
+if __name__ == "__main__":
+    np.seterr(all="ignore")
+    sys.exit(main())
