@@ -215,7 +215,8 @@ def _cut_chain(points, normals, start, closed, n, dev_tol, jump_tol,
                crease_step=np.radians(3.0), crease_turn=np.radians(20.0)):
     """Keep the part of the chain around ``start`` that stays on one Gauss-map circle.
 
-    Returns (points, normals, start, closed, cut) for the kept part.
+    Returns (points, normals, start, closed, cut, whole_ok) for the kept part; ``whole_ok`` says
+    the whole loop would stay closed without the crease cuts.
     """
     k = len(points)
     dev = np.arcsin(np.clip(normals @ n, -1.0, 1.0))
@@ -246,11 +247,14 @@ def _cut_chain(points, normals, start, closed, n, dev_tol, jump_tol,
         right = (cs[i + 2 * w + 1] - cs[i + w + 1]) / w
         turn = np.einsum("ij,ij->i", nv[i + 1], nv[i + 2 * w])
         # the step must also stand out of the point-to-point jitter of the angle (scan noise)
-        jitter = 1.4826 * float(np.median(np.abs(np.diff(dev)))) / np.sqrt(2.0)
+        ad = np.abs(np.diff(dev))
+        jitter = 1.4826 * float(np.partition(ad, len(ad) // 2)[len(ad) // 2]) / np.sqrt(2.0)
         step_tol = max(crease_step, 4.0 * np.sqrt(2.0 / w) * jitter)
         crease = (np.abs(right - left) > step_tol) & (turn < np.cos(crease_turn))
     else:
         crease = np.zeros(k, dtype=bool)
+    whole_ok = bool(closed and not bad.any() and not jump.any()
+                    and float(normals[-1] @ normals[0]) >= np.cos(jump_tol))
     if not closed:
         jump = jump | crease[:-1]
     if closed:
@@ -259,7 +263,7 @@ def _cut_chain(points, normals, start, closed, n, dev_tol, jump_tol,
         # blocked[i]: cannot step i -> i+1 (mod k)
         blocked = jump | np.concatenate((bad[1:], bad[:1]))
         if not blocked.any() and not bad.any():
-            return points, normals, start, True, False
+            return points, normals, start, True, False, True
         r = (np.arange(k) + start) % k  # r[0] = start
         bl = blocked[r]  # bl[i]: step r[i] -> r[i+1] blocked
         fstop = np.flatnonzero(bl)
@@ -273,7 +277,7 @@ def _cut_chain(points, normals, start, closed, n, dev_tol, jump_tol,
             order = np.concatenate([r[k - nback:], r[: f + 1]])
         else:
             order = r[: f + 1]
-        return points[order], normals[order], nback, False, True
+        return points[order], normals[order], nback, False, True, whole_ok
     blocked = jump | bad[1:]  # step i -> i+1
     blocked_back = jump | bad[:-1]  # step i+1 -> i
     fwd = np.flatnonzero(blocked[start:])
@@ -281,7 +285,7 @@ def _cut_chain(points, normals, start, closed, n, dev_tol, jump_tol,
     bwd = np.flatnonzero(blocked_back[:start][::-1])
     beg = start - int(bwd[0]) if len(bwd) else 0
     cut = beg > 0 or end < k - 1
-    return points[beg:end + 1], normals[beg:end + 1], start - beg, False, cut
+    return points[beg:end + 1], normals[beg:end + 1], start - beg, False, cut, False
 
 
 def _segment_weights(points, closed):
@@ -418,12 +422,10 @@ def _cut_and_fit(pts, nrm, start, closed, n, dev_tol, jump_tol):
 
     a = _cut_chain(pts, nrm, start, closed, n, dev_tol, jump_tol)
     fa = fit(a[0], a[1], a[3])
-    if closed and a[4]:
-        b = _cut_chain(pts, nrm, start, closed, n, dev_tol, jump_tol, crease_step=None)
-        if b[3]:  # still a whole loop without the crease cuts
-            fb = fit(b[0], b[1], True)
-            if fb is not None and (fa is None or fb[7] <= 3.0 * fa[7] + 1e-4):
-                return fb
+    if closed and a[4] and a[5]:  # cut only at creases: try the whole loop
+        fb = fit(pts, nrm, True)
+        if fb is not None and (fa is None or fb[7] <= 3.0 * fa[7] + 1e-4):
+            return fb
     return fa
 
 

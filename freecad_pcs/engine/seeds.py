@@ -65,7 +65,15 @@ def select_seeds(model: MeshModel, n_seeds: int, random_state: int = 0, roi_face
         return np.sort(idx)
     km = MiniBatchKMeans(n_clusters=k, random_state=random_state, n_init=1,
                          batch_size=max(1024, 3 * k), max_iter=max_iter, reassignment_ratio=0.01)
-    labels = km.fit_predict(pts, sample_weight=w)
+    # one thread: on small machines OpenMP threads fighting a busy core cost up to 30x
+    # (measured here: 0.58 s with one thread, 0.83 s with two, several seconds under load)
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - ships with scikit-learn
+        labels = km.fit_predict(pts, sample_weight=w)
+    else:
+        with threadpool_limits(1):
+            labels = km.fit_predict(pts, sample_weight=w)
     centers = km.cluster_centers_
     # nearest member of each cluster to its centre
     d = np.linalg.norm(pts - centers[labels], axis=1)
