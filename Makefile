@@ -26,8 +26,9 @@ bench: setup
 	$(PY) benchmarks/bench_sections.py
 	$(PY) benchmarks/bench_analyze.py
 
-lint:
-	$(PY) -m ruff check freecad_pcs tests benchmarks
+lint: setup
+	@$(PY) -m ruff --version >/dev/null 2>&1 || $(PY) -m pip install -q ruff
+	$(PY) -m ruff check freecad_pcs tests benchmarks InitGui.py Init.py
 
 clean:
 	rm -rf out demo-out .pytest_cache

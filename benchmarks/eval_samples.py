@@ -111,7 +111,8 @@ def main(argv=None):
               f"(cross {ev['cross_component_sets']})  "
               f"purity min {ev['min_purity']:.2f} mean {ev['mean_purity']:.2f}  "
               f"coverage [{cov}]  {dt:.1f} s  {'ok' if ok else 'FAIL'}", flush=True)
-    lines = ["| part | components | sets (limit) | cross-component sets | min purity | mean purity | coverage "
+    lines = ["| part | components | sets (limit) | cross-component sets | min purity | "
+             "mean purity | coverage "
              "(largest set per component) | sections | outliers | time s | ok |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, ev, dt, n, no, _ in rows:

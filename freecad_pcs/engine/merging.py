@@ -31,8 +31,9 @@ def merge_adjacent_sets(labels, neighbors, vectors, tol: float = 0.25,
         across an intersection or a step they change at once
     tol : float, a median change between two sets below which they always merge
     ratio : float, they also merge when the median change between them is at most ``ratio``
-        times the smaller of their internal median changes, but never above ``cap`` (sparse seeds make every
-        link long; a change of sweep makes the links across it many times longer)
+        times the smaller of their internal median changes, but never above ``cap``
+        (sparse seeds make every link long; a change of sweep makes the links across it
+        many times longer)
     min_edges : int, fewest links between two sets for them to count as adjacent
 
     Returns

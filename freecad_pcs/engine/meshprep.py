@@ -519,7 +519,8 @@ def prepare_arrays(vertices, faces, *, path: str = "", max_edge: float | None = 
         log.info("%s: %s", name, w)
     return MeshModel(
         vertices=v, faces=f, face_normals=fn, face_areas=area, vertex_normals=vn,
-        vertex_areas=varea, smooth_normals=smooth, kmax=kmax, kmin=kmin, curvedness=curvedness, edges=edges,
+        vertex_areas=varea, smooth_normals=smooth, kmax=kmax, kmin=kmin, curvedness=curvedness,
+        edges=edges,
         face_edges=face_edges, edge_faces=edge_faces, face_map=fmap, bbox_diagonal=diag,
         mean_edge_length=float(el.mean()), max_edge_length=float(el.max()),
         n_components=ncomp, n_boundary_edges=n_boundary, n_nonmanifold_edges=n_nonmanifold,

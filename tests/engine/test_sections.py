@@ -139,7 +139,7 @@ def test_tee_sections_next_to_junction_are_partial_and_end_at_crease(sample_cach
         for end in (sec.points[0], sec.points[-1]):
             d_main = abs(np.hypot(end[1], end[2]) - rm)
             d_branch = abs(np.hypot(end[0], end[1]) - rb)
-            assert d_main < 2.5 * h and d_branch < 2.5 * h, (x, end)
+            assert d_main < 2.5 * h and d_branch < 2.5 * h, (sec.seed_vertex, end)
     assert checked >= 3
 
 
