@@ -17,6 +17,19 @@ from __future__ import annotations
 import numpy as np
 
 
+def renumber(labels) -> np.ndarray:
+    """Labels renumbered 0..M-1 in order of first appearance; -1 stays -1."""
+    lab = np.asarray(labels, dtype=np.int64)
+    out = np.full_like(lab, -1)
+    ok = lab >= 0
+    if ok.any():
+        _, first, inv = np.unique(lab[ok], return_index=True, return_inverse=True)
+        rank = np.empty(len(first), dtype=np.int64)
+        rank[np.argsort(first, kind="stable")] = np.arange(len(first))
+        out[ok] = rank[inv.reshape(-1)]
+    return out
+
+
 def merge_adjacent_sets(labels, neighbors, vectors, tol: float = 0.25,
                         min_edges: int = 3, ratio: float = 2.5, cap: float = 0.6) -> np.ndarray:
     """Union sets linked by enough k-NN edges of small |V|.
@@ -87,13 +100,7 @@ def merge_adjacent_sets(labels, neighbors, vectors, tol: float = 0.25,
             parent[max(ra, rb)] = min(ra, rb)
     roots = np.array([find(x) for x in range(n_sets)])
     merged = np.where(lab >= 0, roots[np.maximum(lab, 0)], -1)
-    # renumber
-    out = np.full_like(merged, -1)
-    seen = {}
-    for i, v in enumerate(merged.tolist()):
-        if v >= 0:
-            out[i] = seen.setdefault(v, len(seen))
-    return out
+    return renumber(merged)
 
 
 def dissolve_small_sets(labels, min_size: int) -> np.ndarray:
@@ -104,12 +111,7 @@ def dissolve_small_sets(labels, min_size: int) -> np.ndarray:
     counts = np.bincount(lab[lab >= 0], minlength=int(lab.max()) + 1)
     small = counts < min_size
     lab[(lab >= 0) & small[np.maximum(lab, 0)]] = -1
-    out = np.full_like(lab, -1)
-    seen = {}
-    for i, v in enumerate(lab.tolist()):
-        if v >= 0:
-            out[i] = seen.setdefault(v, len(seen))
-    return out
+    return renumber(lab)
 
 
 def merge_coaxial_sets(labels, desc, params=None, min_size: int = 5, max_angle_deg: float = 3.0,
@@ -191,12 +193,7 @@ def merge_coaxial_sets(labels, desc, params=None, min_size: int = 5, max_angle_d
                 parent[max(ra, rb)] = min(ra, rb)
     roots = np.array([find(x) for x in range(n_sets)])
     merged = np.where(lab >= 0, roots[np.maximum(lab, 0)], -1)
-    out = np.full_like(merged, -1)
-    seen = {}
-    for i, v in enumerate(merged.tolist()):
-        if v >= 0:
-            out[i] = seen.setdefault(v, len(seen))
-    return out
+    return renumber(merged)
 
 
 def reject_incoherent_sets(labels, neighbors, normals, max_turn_deg: float = 20.0,
@@ -233,12 +230,7 @@ def reject_incoherent_sets(labels, neighbors, normals, max_turn_deg: float = 20.
         if med > max_turn_deg:
             rejected.append({"set": c, "sections": int(rows.sum()), "median_turn_deg": med})
             lab[rows] = -1
-    out = np.full_like(lab, -1)
-    seen = {}
-    for i, v in enumerate(lab.tolist()):
-        if v >= 0:
-            out[i] = seen.setdefault(v, len(seen))
-    return out, rejected
+    return renumber(lab), rejected
 
 
 def split_by_material(labels, material, min_share: float = 0.15) -> np.ndarray:
@@ -262,12 +254,7 @@ def split_by_material(labels, material, min_share: float = 0.15) -> np.ndarray:
         if min(pos, neg) >= min_share * len(rows):
             lab[rows[mat[rows] < 0]] = nxt
             nxt += 1
-    out = np.full_like(lab, -1)
-    seen = {}
-    for i, v in enumerate(lab.tolist()):
-        if v >= 0:
-            out[i] = seen.setdefault(v, len(seen))
-    return out
+    return renumber(lab)
 
 
 def split_disconnected(labels, neighbors, vectors, tol: float = 0.35,

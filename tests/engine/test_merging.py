@@ -1,0 +1,62 @@
+"""Set post-processing after the clustering (engine/merging.py)."""
+
+import numpy as np
+
+from freecad_pcs.engine import merging
+
+
+def _chain_graph(n, k=4, change=0.05, t=0.2):
+    """A straight chain of n sections, each linked to its k nearest along the chain."""
+    nb = np.zeros((n, k), dtype=np.int64)
+    vec = np.zeros((n, k, 5))
+    for i in range(n):
+        cand = sorted((j for j in range(n) if j != i), key=lambda j: (abs(j - i), j))[:k]
+        nb[i] = cand
+        for q, j in enumerate(cand):
+            vec[i, q] = [t * abs(j - i), change, 0, 0, 0]
+    return nb, vec
+
+
+def test_pieces_of_one_chain_merge_but_a_change_of_sweep_does_not():
+    nb, vec = _chain_graph(40)
+    lab = np.repeat([0, 1, 2, 3], 10)
+    assert merging.merge_adjacent_sets(lab, nb, vec).max() == 0
+    # sections 20.. change size at once (a step): links across 19|20 carry S = 0.6
+    for i in range(40):
+        for q, j in enumerate(nb[i]):
+            if (i < 20) != (j < 20):
+                vec[i, q, 2] = 0.6
+    out = merging.merge_adjacent_sets(lab, nb, vec)
+    assert out.max() == 1 and len(set(out[:20])) == 1 and out[0] != out[-1]
+
+
+def test_split_disconnected_and_renumber():
+    nb, vec = _chain_graph(20)
+    for i in range(20):
+        for q, j in enumerate(nb[i]):
+            if (i < 10) != (j < 10):
+                vec[i, q, 3] = 5.0  # shape jumps between the halves
+    out = merging.split_disconnected(np.zeros(20, dtype=np.int64), nb, vec)
+    assert out[:10].tolist() == [0] * 10 and out[10:].tolist() == [1] * 10
+    np.testing.assert_array_equal(merging.renumber([7, 7, -1, 3]), [0, 0, -1, 1])
+
+
+def test_split_by_material_and_dissolve():
+    lab = np.zeros(10, dtype=np.int64)
+    mat = np.array([1] * 6 + [-1] * 4, float)
+    out = merging.split_by_material(lab, mat)
+    assert out[:6].tolist() == [0] * 6 and out[6:].tolist() == [1] * 4
+    small = merging.dissolve_small_sets(np.array([0, 0, 0, 1, 1, 2, 2, 2, 2, 2]), 3)
+    assert small.tolist() == [0, 0, 0, -1, -1, 1, 1, 1, 1, 1]
+
+
+def test_incoherent_set_is_rejected():
+    nb, _ = _chain_graph(12)
+    rng = np.random.RandomState(0)
+    good = np.tile([0.0, 0.0, 1.0], (12, 1))
+    bad = rng.normal(size=(12, 3))
+    bad /= np.linalg.norm(bad, axis=1)[:, None]
+    lab = np.zeros(12, dtype=np.int64)
+    assert merging.reject_incoherent_sets(lab, nb, good)[0].max() == 0
+    out, rej = merging.reject_incoherent_sets(lab, nb, bad)
+    assert out.max() == -1 and rej and rej[0]["median_turn_deg"] > 20
