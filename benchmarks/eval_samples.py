@@ -52,7 +52,7 @@ def section_components(sample, sections, share=0.6):
 
 def evaluate(sample, result):
     comp = section_components(sample, result.sections)
-    purities, dominated = [], {}
+    purities, dominated, kinds = [], {}, {}
     cross = 0
     for st in result.sets:
         ids = np.asarray(st["section_ids"])
@@ -69,11 +69,17 @@ def evaluate(sample, result):
             continue
         top = int(np.bincount(real).argmax())
         purities.append(float((c == top).sum() / len(c)))
-        dominated[top] = max(dominated.get(top, 0), len(ids))
+        if len(ids) > dominated.get(top, 0):
+            dominated[top] = len(ids)
+            kinds[top] = st.get("kind", "unknown")
     coverage = {c.name: dominated.get(i, 0) for i, c in enumerate(sample.components)}
+    # the kind of the largest set covering each component, against the component's kind
+    kind_rows = [(c.name, c.kind, kinds.get(i)) for i, c in enumerate(sample.components)
+                 if i in kinds]
     return {
         "sets": len(result.sets),
         "cross_component_sets": cross,
+        "kinds": kind_rows,
         "components": len(sample.components),
         "min_purity": min(purities) if purities else 0.0,
         "mean_purity": float(np.mean(purities)) if purities else 0.0,
@@ -124,6 +130,18 @@ def main(argv=None):
                      f"{dt:.1f} | {'yes' if ok else 'no'} |")
     with open(os.path.join(args.out, "table.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
+    lines += ["", "| part | component | expected kind | kind of its largest set |",
+              "|---|---|---|---|"]
+    right = total = 0
+    for name, ev, *_ in rows:
+        for comp, want, got in ev["kinds"]:
+            total += 1
+            right += want == got
+            lines.append(f"| {name} | {comp} | {want} | {got} |")
+    lines.append(f"\nkind right for {right} of {total} components' largest sets")
+    with open(os.path.join(args.out, "table.md"), "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+    print(f"kind right for {right} of {total} components' largest sets")
     n_ok = sum(1 for r in rows if r[1]["purity_ok"] and r[1]["covered"] and r[1]["sets_ok"])
     print(f"{n_ok} of {len(rows)} parts meet purity >= 0.9, coverage >= 5, sets <= 3x")
     return 0

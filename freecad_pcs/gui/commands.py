@@ -2,44 +2,226 @@
 
 ``InitGui.py`` imports this module inside ``PcsWorkbench.Initialize`` and puts :data:`COMMANDS`
 on the workbench's toolbar and menu, in that order.
+
+Each command that changes the document is one undo step and leaves the document as it was when
+it fails or is cancelled; errors are one line in the report view, never a dialog. The work of the
+commands without a task panel is in plain functions (:func:`build`, :func:`deviation`,
+:func:`export_sections`) that scripts and tests call too.
 """
 
 from __future__ import annotations
 
 import os
+import time
 
 import FreeCAD
 import FreeCADGui
 
 import freecad_pcs
-
-#: Folder of the SVG icons (``resources/icons`` beside the package).
-ICON_DIR = os.path.join(
-    os.path.dirname(os.path.dirname(os.path.abspath(freecad_pcs.__file__))), "resources", "icons"
-)
+from freecad_pcs.gui import common
+from freecad_pcs.gui.common import ICON_DIR, icon_path  # noqa: F401 - part of this module's API
 
 
-def icon_path(name: str) -> str:
-    """Return the absolute path of icon ``name`` (``"PCS_About"`` or ``"PCS_About.svg"``)."""
-    if not name.endswith(".svg"):
-        name += ".svg"
-    return os.path.join(ICON_DIR, name)
+def _panel_open() -> bool:
+    try:
+        return bool(FreeCADGui.Control.activeDialog())
+    except (AttributeError, RuntimeError):
+        return False
+
+
+# -- the work of the commands ---------------------------------------------------------------
+
+BUILD_UNDO = "PCS Build features"
+DEVIATION_UNDO = "PCS Deviation"
+EXPORT_NAME = "PCS Export sections"
+
+
+def build(doc=None, analysis=None, fuse: bool = True):
+    """Build features from the enabled sets in one undo step; return build_features' result.
+
+    Sets of ``analysis`` only when given (default: every enabled set of ``doc``). A set that
+    fails is reported in one line and skipped; when no set at all could be built, nothing is
+    kept and None is returned.
+    """
+    from freecad_pcs.cad.build import build_features
+
+    doc = doc or common.active_document()
+    sets = common.enabled_sets(doc, analysis) if doc is not None else []
+    if not sets:
+        common.report_warning(BUILD_UNDO, "no enabled PCS sets: run PCS Analyze (and enable "
+                                          "sets in PCS Choose sets) first")
+        return None
+    began = time.perf_counter()
+    try:
+        with common.wait_cursor(), common.undo_step(doc, BUILD_UNDO):
+            result = build_features(doc, sets, fuse=fuse)
+            built = [k for k, e in result.items() if k != "fused" and e.get("feature")]
+            if not built:
+                raise ValueError(f"none of the {len(sets)} enabled sets could be built "
+                                 "(see the lines above)")
+            doc.recompute()
+            meshes = {s.Analysis.Mesh.Name: s.Analysis.Mesh for s in sets
+                      if s.Analysis is not None and s.Analysis.Mesh is not None}
+            for obj in [*meshes.values(), *sets]:
+                common.set_visible(obj, False)
+    except Exception as exc:  # noqa: BLE001 - the transaction was aborted; one line
+        common.report_error(BUILD_UNDO, exc)
+        return None
+    part = result.get("fused")
+    shape = part.Shape if part is not None else None
+    volume = f", part {part.Label} volume {shape.Volume:.6g}" if shape is not None else ""
+    failed = len(sets) - len(built)
+    common.report_message(BUILD_UNDO, f"{len(built)} features from {len(sets)} sets"
+                                      f"{f' ({failed} not built)' if failed else ''}{volume} "
+                                      f"in {time.perf_counter() - began:.1f} s")
+    common.fit_view(doc)
+    return result
+
+
+def _previous_deviation(doc):
+    return [o for o in doc.Objects if "DeviationRMS" in o.PropertiesList]
+
+
+def make_deviation_mesh(doc, mesh_obj, dev, name: str = "PcsDeviation"):
+    """Create a copy of ``mesh_obj`` coloured per vertex by the deviation ``dev``.
+
+    The copy has properties ``VertexColors`` (drawn when its view's ``Coloring`` is on),
+    ``Distances`` (per point, -1 where not measured) and ``DeviationRMS/Max/Mean``.
+    """
+    from freecad_pcs.cad.deviation import deviation_colors
+
+    distances = dev.per_point()
+    colors = deviation_colors(distances)
+    obj = doc.addObject("Mesh::Feature", name)
+    obj.Label = name
+    obj.Mesh = mesh_obj.Mesh.copy()
+    group = "Deviation"
+    obj.addProperty("App::PropertyColorList", "VertexColors", group,
+                    "Colour per mesh point: blue (0) through green and yellow to red (max)")
+    obj.addProperty("App::PropertyFloatList", "Distances", group,
+                    "Distance of each mesh point to the built part; -1: not measured")
+    for prop, tip in (("DeviationRMS", "Root mean square distance to the part"),
+                      ("DeviationMax", "Largest distance to the part"),
+                      ("DeviationMean", "Mean distance to the part")):
+        obj.addProperty("App::PropertyFloat", prop, group, tip)
+    obj.VertexColors = [tuple(float(c) for c in rgb) for rgb in colors]
+    obj.Distances = [float(d) if d == d else -1.0 for d in distances]
+    obj.DeviationRMS, obj.DeviationMax, obj.DeviationMean = dev.rms, dev.max, dev.mean
+    return obj
+
+
+def deviation(doc=None, analysis=None):
+    """Measure the mesh's distance to the built part; show it coloured; return ``(obj, dev)``.
+
+    One undo step: the coloured mesh copy ``PcsDeviation`` (a previous one is replaced), the
+    part and the mesh hidden. RMS and maximum go to the report view. Returns None on failure.
+    """
+    from freecad_pcs.cad.deviation import mesh_deviation
+
+    doc = doc or common.active_document()
+    shape = common.built_shape(doc) if doc is not None else None
+    if shape is None:
+        common.report_warning(DEVIATION_UNDO, "no built part: run PCS Build features first")
+        return None
+    analysis = analysis or common.current_analysis(doc)
+    mesh_obj = getattr(analysis, "Mesh", None) if analysis is not None else None
+    if mesh_obj is None:
+        mesh_obj = common.selected_mesh()
+    if mesh_obj is None or not common.is_mesh_feature(mesh_obj):
+        common.report_warning(DEVIATION_UNDO, "no mesh to compare with: the analysis has no "
+                                              "mesh and none is selected")
+        return None
+    try:
+        with common.wait_cursor():
+            dev = mesh_deviation(mesh_obj, shape)
+        with common.undo_step(doc, DEVIATION_UNDO):
+            for old in _previous_deviation(doc):
+                doc.removeObject(old.Name)
+            obj = make_deviation_mesh(doc, mesh_obj, dev)
+            doc.recompute()
+            common.set_visible(mesh_obj, False)
+            part = common.built_part(doc)
+            for item in [part] if part is not None else common.built_features(doc):
+                common.set_visible(item, False)
+    except Exception as exc:  # noqa: BLE001 - the transaction was aborted; one line
+        common.report_error(DEVIATION_UNDO, exc)
+        return None
+    vobj = getattr(obj, "ViewObject", None)
+    if vobj is not None:
+        try:
+            vobj.Coloring = True
+            vobj.Lighting = "Two side"
+        except (AttributeError, ValueError):
+            pass
+    common.report_message(
+        DEVIATION_UNDO, f"{mesh_obj.Label} to the part: RMS {dev.rms:.4g}, max {dev.max:.4g}, "
+                        f"mean {dev.mean:.4g} ({len(dev.distances)} of {dev.n_points} points, "
+                        f"{dev.seconds:.1f} s); colours blue 0 to red {dev.max:.4g}")
+    common.fit_view(doc)
+    return obj, dev
+
+
+def export_sections(analysis=None, path: str | None = None, n_points: int = 100):
+    """Write the analysis's sets' sections as CSV and JSON; return ``(csv, json)`` paths.
+
+    ``path`` names either file (its extension is replaced); without it a file dialog asks.
+    Returns None when cancelled or on failure (one line in the report view).
+    """
+    from freecad_pcs.cad.export import export_csv, export_json
+
+    analysis = analysis or common.current_analysis()
+    if analysis is None:
+        common.report_warning(EXPORT_NAME, "no PCS analysis in the active document")
+        return None
+    if path is None:
+        path = _ask_path(analysis)
+        if not path:
+            return None
+    base = os.path.splitext(str(path))[0]
+    csv_path, json_path = base + ".csv", base + ".json"
+    try:
+        with common.wait_cursor():
+            rows = export_csv(csv_path, analysis, n_points=n_points)
+            doc = export_json(json_path, analysis, n_points=n_points)
+    except (OSError, ValueError) as exc:
+        common.report_error(EXPORT_NAME, f"{base}: {exc}")
+        return None
+    sections = sum(len(s["sections"]) for s in doc["sets"])
+    common.report_message(EXPORT_NAME, f"{len(doc['sets'])} sets, {sections} sections, "
+                                       f"{rows} points -> {csv_path}, {json_path}")
+    return csv_path, json_path
+
+
+def _ask_path(analysis):
+    from PySide import QtGui
+
+    folder = os.path.dirname(getattr(analysis.Document, "FileName", "") or "") or \
+        os.path.expanduser("~")
+    default = os.path.join(folder, f"{analysis.Mesh.Label if analysis.Mesh else 'pcs'}"
+                                   "_sections.csv")
+    answer = QtGui.QFileDialog.getSaveFileName(
+        FreeCADGui.getMainWindow(), "Export sections (CSV and JSON)", default,
+        "CSV and JSON (*.csv *.json);;All files (*)")
+    return answer[0] if isinstance(answer, tuple) else answer
+
+
+# -- the commands ---------------------------------------------------------------------------
 
 
 class AboutCommand:
     """PCS_About: write the workbench's version and its engine's state to the report view."""
 
-    def GetResources(self):
+    def GetResources(self):  # noqa: N802 - FreeCAD's name
         return {
             "Pixmap": icon_path("PCS_About"),
             "MenuText": "About PCS Reverse",
             "ToolTip": "Show the freecad-pcs version and whether the engine's packages load",
         }
 
-    def IsActive(self):
+    def IsActive(self):  # noqa: N802 - FreeCAD's name
         return True
 
-    def Activated(self):
+    def Activated(self):  # noqa: N802 - FreeCAD's name
         from freecad_pcs.cad.env import missing_engine_modules
 
         version = ".".join(FreeCAD.Version()[:3])
@@ -50,12 +232,132 @@ class AboutCommand:
         )
 
 
+class AnalyzeCommand:
+    """PCS_Analyze: find the prominent cross-sections of the selected mesh and their sets."""
+
+    def GetResources(self):  # noqa: N802 - FreeCAD's name
+        return {
+            "Pixmap": icon_path("PCS_Analyze"),
+            "MenuText": "Analyze mesh",
+            "ToolTip": "Find the prominent cross-sections of the selected mesh and group them "
+                       "into sweep sets (selected facets: only there)",
+        }
+
+    def IsActive(self):  # noqa: N802 - FreeCAD's name
+        return common.active_document() is not None and not _panel_open() and \
+            common.selected_mesh() is not None
+
+    def Activated(self):  # noqa: N802 - FreeCAD's name
+        from freecad_pcs.gui.task_analyze import open_analyze
+
+        open_analyze()
+
+
+class ChooseSetsCommand:
+    """PCS_ChooseSets: the sets of an analysis in a table; enable, disable, re-cluster."""
+
+    def GetResources(self):  # noqa: N802 - FreeCAD's name
+        return {
+            "Pixmap": icon_path("PCS_ChooseSets"),
+            "MenuText": "Choose sets",
+            "ToolTip": "Review the sets of an analysis: enable or disable them, or pick "
+                       "another clustering",
+        }
+
+    def IsActive(self):  # noqa: N802 - FreeCAD's name
+        return not _panel_open() and bool(
+            common.pcs_objects(common.active_document(), "PcsAnalysis"))
+
+    def Activated(self):  # noqa: N802 - FreeCAD's name
+        from freecad_pcs.gui.task_sets import open_choose_sets
+
+        open_choose_sets()
+
+
+class BuildFeaturesCommand:
+    """PCS_BuildFeatures: sketches and Part features from the enabled sets, fused."""
+
+    def GetResources(self):  # noqa: N802 - FreeCAD's name
+        return {
+            "Pixmap": icon_path("PCS_BuildFeatures"),
+            "MenuText": "Build features",
+            "ToolTip": "Build sketches and extrusion / revolution / sweep / loft features from "
+                       "the enabled sets and fuse them into one part",
+        }
+
+    def IsActive(self):  # noqa: N802 - FreeCAD's name
+        return not _panel_open() and bool(common.enabled_sets(common.active_document()))
+
+    def Activated(self):  # noqa: N802 - FreeCAD's name
+        build(analysis=_selected_analysis())
+
+
+class DeviationCommand:
+    """PCS_Deviation: distances from the mesh to the built part, as colours."""
+
+    def GetResources(self):  # noqa: N802 - FreeCAD's name
+        return {
+            "Pixmap": icon_path("PCS_Deviation"),
+            "MenuText": "Deviation",
+            "ToolTip": "Measure how far the mesh is from the built part: RMS and maximum in "
+                       "the report view, a mesh coloured blue (close) to red (far)",
+        }
+
+    def IsActive(self):  # noqa: N802 - FreeCAD's name
+        return not _panel_open() and common.has_built_features(common.active_document())
+
+    def Activated(self):  # noqa: N802 - FreeCAD's name
+        deviation()
+
+
+class ExportSectionsCommand:
+    """PCS_ExportSections: the sets' resampled sections as CSV and JSON files."""
+
+    def GetResources(self):  # noqa: N802 - FreeCAD's name
+        return {
+            "Pixmap": icon_path("PCS_ExportSections"),
+            "MenuText": "Export sections",
+            "ToolTip": "Write every set's cross-sections, resampled and aligned, as CSV and "
+                       "JSON files (for a loft in another CAD system)",
+        }
+
+    def IsActive(self):  # noqa: N802 - FreeCAD's name
+        return bool(common.pcs_objects(common.active_document(), "PcsAnalysis"))
+
+    def Activated(self):  # noqa: N802 - FreeCAD's name
+        export_sections()
+
+
+def _selected_analysis():
+    """The analysis the selection names (None: every enabled set of the document)."""
+    for obj in common.selected_objects():
+        kind = getattr(getattr(obj, "Proxy", None), "Type", None)
+        if kind in ("PcsAnalysis", "PcsSet"):
+            return common.current_analysis(obj.Document)
+    return None
+
+
 def _register(name: str, command) -> None:
     if name not in FreeCADGui.listCommands():
         FreeCADGui.addCommand(name, command)
 
 
+_register("PCS_Analyze", AnalyzeCommand())
+_register("PCS_ChooseSets", ChooseSetsCommand())
+_register("PCS_BuildFeatures", BuildFeaturesCommand())
+_register("PCS_Deviation", DeviationCommand())
+_register("PCS_ExportSections", ExportSectionsCommand())
 _register("PCS_About", AboutCommand())
 
 #: Command names in toolbar and menu order; workflow commands go before PCS_About.
-COMMANDS = ["PCS_About"]
+COMMANDS = ["PCS_Analyze", "PCS_ChooseSets", "PCS_BuildFeatures", "PCS_Deviation",
+            "PCS_ExportSections", "PCS_About"]
+
+try:
+    from freecad_pcs.gui import viewproviders as _viewproviders
+
+    _viewproviders.install_restore_observer()
+    for _doc in FreeCAD.listDocuments().values():  # files opened before the workbench loaded
+        _viewproviders.attach_all(_doc)
+except Exception as _exc:  # noqa: BLE001 - never break the workbench's start-up
+    FreeCAD.Console.PrintWarning(f"freecad-pcs: no restore observer: {_exc}\n")

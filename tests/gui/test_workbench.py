@@ -77,7 +77,10 @@ class TestWorkbench(unittest.TestCase):
         for action in actions:
             with self.subTest(action=action.text()):
                 self.assertFalse(action.icon().isNull())
-                self.assertTrue(action.isEnabled())
+        # the workflow commands are inactive without a mesh or analysis; PCS_About always works
+        about = [a for a in actions if a.text() == "About PCS Reverse"]
+        self.assertEqual(len(about), 1)
+        self.assertTrue(about[0].isEnabled())
 
     def test_icons_load(self):
         folder = os.path.join(repo_root(), "resources", "icons")

@@ -1,0 +1,296 @@
+"""Shared helpers of the Gui layer: icons, report-view lines, selection, undo steps, views.
+
+Nothing here creates document objects. Everything is cheap enough for a command's ``IsActive``
+unless its docstring says otherwise.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+
+import FreeCAD
+import FreeCADGui
+
+import freecad_pcs
+
+#: Folder of the SVG icons (``resources/icons`` beside the package).
+ICON_DIR = os.path.join(
+    os.path.dirname(os.path.dirname(os.path.abspath(freecad_pcs.__file__))), "resources", "icons"
+)
+
+
+def icon_path(name: str) -> str:
+    """Return the absolute path of icon ``name`` (``"PCS_About"`` or ``"PCS_About.svg"``)."""
+    if not name.endswith(".svg"):
+        name += ".svg"
+    return os.path.join(ICON_DIR, name)
+
+
+# -- report view ----------------------------------------------------------------------------
+
+
+def one_line(text) -> str:
+    """Return ``text`` (a message or an exception) as one line without trailing spaces."""
+    if isinstance(text, BaseException):
+        message = str(text).strip() or type(text).__name__
+        text = message if isinstance(text, ValueError) else f"{type(text).__name__}: {message}"
+    return re.sub(r"\s*\n\s*", "; ", str(text)).strip()
+
+
+def report_error(context: str, text) -> None:
+    """Write ``context: text`` as one line to the report view, as an error."""
+    FreeCAD.Console.PrintError(f"{context}: {one_line(text)}\n")
+
+
+def report_warning(context: str, text) -> None:
+    """Write ``context: text`` as one line to the report view, as a warning."""
+    FreeCAD.Console.PrintWarning(f"{context}: {one_line(text)}\n")
+
+
+def report_message(context: str, text) -> None:
+    """Write ``context: text`` as one line to the report view."""
+    FreeCAD.Console.PrintMessage(f"{context}: {one_line(text)}\n")
+
+
+# -- Qt -------------------------------------------------------------------------------------
+
+
+def standard_buttons(*names: str) -> int:
+    """Return the ``QDialogButtonBox`` flags ``names`` (``"Ok"``, ``"Cancel"``...) as an int.
+
+    PySide2's flags convert with ``int``; PySide6's are Python enums with ``.value``.
+    """
+    from PySide import QtGui
+
+    value = 0
+    for name in names:
+        flag = getattr(QtGui.QDialogButtonBox, name)
+        try:
+            value |= int(flag)
+        except TypeError:
+            value |= int(flag.value)
+    return value
+
+
+@contextlib.contextmanager
+def wait_cursor():
+    """Show the busy cursor for the block."""
+    from PySide import QtCore, QtGui
+
+    QtGui.QApplication.setOverrideCursor(QtGui.QCursor(QtCore.Qt.WaitCursor))
+    try:
+        yield
+    finally:
+        QtGui.QApplication.restoreOverrideCursor()
+
+
+# -- undo -----------------------------------------------------------------------------------
+
+
+@contextlib.contextmanager
+def undo_step(doc, name: str):
+    """One undo transaction ``name`` around the block (see ``cad.transaction.transaction``).
+
+    Also closes the application's active transaction when the block changed nothing: FreeCAD
+    keeps a transaction name opened by ``doc.openTransaction`` pending until something
+    changes, and would otherwise file the next unrelated change under it.
+    """
+    from freecad_pcs.cad.transaction import transaction
+
+    try:
+        with transaction(doc, name):
+            yield doc
+    finally:
+        close_pending_transaction(doc, name)
+
+
+def close_pending_transaction(doc, name: str) -> None:
+    """Close the application's active transaction ``name`` if ``doc`` recorded nothing in it."""
+    active = FreeCAD.getActiveTransaction() if hasattr(FreeCAD, "getActiveTransaction") else None
+    if active and active[0] == name and not getattr(doc, "HasPendingTransaction", False):
+        FreeCAD.closeActiveTransaction(False, active[1])
+
+
+# -- documents and selection ----------------------------------------------------------------
+
+
+def active_document():
+    """Return the active App document or None."""
+    return FreeCAD.ActiveDocument
+
+
+def is_mesh_feature(obj) -> bool:
+    """True if ``obj`` is a ``Mesh::Feature`` (or derived)."""
+    try:
+        return bool(obj is not None and obj.isDerivedFrom("Mesh::Feature"))
+    except (AttributeError, ReferenceError, RuntimeError):
+        return False
+
+
+def selected_objects() -> list:
+    """Return the selected document objects of the active document."""
+    try:
+        return list(FreeCADGui.Selection.getSelection())
+    except (AttributeError, RuntimeError):
+        return []
+
+
+def selected_mesh():
+    """Return the first selected Mesh::Feature with facets, or None."""
+    for obj in selected_objects():
+        if is_mesh_feature(obj) and obj.Mesh.CountFacets > 0:
+            return obj
+    return None
+
+
+_FACET = re.compile(r"^Facet(\d+)$")
+
+
+def selected_facets(mesh_obj) -> list[int]:
+    """Return the sorted 0-based facet indices selected on ``mesh_obj``.
+
+    Sub-element names count from 1, as FreeCAD's mesh view provider writes them when a facet
+    is picked (``'Facet12'`` is facet index 11; it maps a name back with ``index - 1``), like
+    Part's ``Face1``. Names outside the mesh (or ``Facet0``) are dropped.
+    """
+    found = set()
+    count = mesh_obj.Mesh.CountFacets
+    try:
+        selection = FreeCADGui.Selection.getSelectionEx()
+    except (AttributeError, RuntimeError):
+        return []
+    for item in selection:
+        if item.ObjectName != mesh_obj.Name or item.DocumentName != mesh_obj.Document.Name:
+            continue
+        for name in item.SubElementNames:
+            match = _FACET.match(name.split(".")[-1])
+            if match and 1 <= int(match.group(1)) <= count:
+                found.add(int(match.group(1)) - 1)
+    return sorted(found)
+
+
+def pcs_objects(doc, kind: str) -> list:
+    """Return the objects of ``doc`` whose proxy type is ``kind`` (``"PcsAnalysis"``...)."""
+    if doc is None:
+        return []
+    out = []
+    for obj in doc.Objects:
+        if getattr(getattr(obj, "Proxy", None), "Type", None) == kind:
+            out.append(obj)
+    return out
+
+
+def current_analysis(doc=None):
+    """Return the PcsAnalysis the user means, or None.
+
+    The selected analysis; else the analysis of a selected set; else the analysis of the
+    selected mesh; else the last analysis of the document.
+    """
+    doc = doc or active_document()
+    if doc is None:
+        return None
+    analyses = pcs_objects(doc, "PcsAnalysis")
+    if not analyses:
+        return None
+    for obj in selected_objects():
+        kind = getattr(getattr(obj, "Proxy", None), "Type", None)
+        if kind == "PcsAnalysis" and obj.Document == doc:
+            return obj
+        if kind == "PcsSet" and getattr(obj, "Analysis", None) is not None:
+            return obj.Analysis
+        if is_mesh_feature(obj):
+            for analysis in reversed(analyses):
+                if analysis.Mesh == obj:
+                    return analysis
+    return analyses[-1]
+
+
+def enabled_sets(doc, analysis=None) -> list:
+    """Return the enabled PcsSet objects of ``doc`` (of ``analysis`` only, when given)."""
+    out = []
+    for obj in pcs_objects(doc, "PcsSet"):
+        if not obj.Enabled:
+            continue
+        if analysis is not None and obj.Analysis != analysis:
+            continue
+        out.append(obj)
+    return sorted(out, key=lambda o: o.SetId)
+
+
+def feature_groups(doc) -> list:
+    """Return the ``Features_set<N>`` groups made by ``build_features``."""
+    if doc is None:
+        return []
+    return [o for o in doc.Objects
+            if o.TypeId == "App::DocumentObjectGroup" and "PcsSetId" in o.PropertiesList]
+
+
+def built_part(doc):
+    """Return the fused part made by ``build_features`` (label ``PcsPart``), or None."""
+    if doc is None:
+        return None
+    parts = [o for o in doc.Objects
+             if o.Label.startswith("PcsPart") and hasattr(o, "Shape") and not o.Shape.isNull()]
+    return parts[-1] if parts else None
+
+
+def built_features(doc) -> list:
+    """Return the solid features inside the ``Features_set<N>`` groups."""
+    out = []
+    for group in feature_groups(doc):
+        for obj in group.Group:
+            shape = getattr(obj, "Shape", None)
+            if shape is not None and not shape.isNull() and shape.Solids:
+                out.append(obj)
+    return out
+
+
+def has_built_features(doc) -> bool:
+    """True when ``doc`` holds features built from sets (cheap: looks for their groups)."""
+    return bool(feature_groups(doc))
+
+
+def built_shape(doc):
+    """Return the shape to compare with the mesh: the part, else a compound of the features."""
+    import Part
+
+    part = built_part(doc)
+    if part is not None and part.Shape.Solids:
+        return part.Shape
+    solids = [s for obj in built_features(doc) for s in obj.Shape.Solids]
+    return Part.Compound(solids) if solids else None
+
+
+# -- the 3D view ----------------------------------------------------------------------------
+
+
+def gui_document(doc):
+    """Return the Gui document of ``doc`` or None (no GUI, or closed)."""
+    try:
+        return FreeCADGui.getDocument(doc.Name)
+    except (NameError, RuntimeError, AttributeError):
+        return None
+
+
+def fit_view(doc, isometric: bool = True) -> None:
+    """Fit the 3D view of ``doc`` to what is visible (isometric first)."""
+    gdoc = gui_document(doc)
+    view = getattr(gdoc, "ActiveView", None) if gdoc is not None else None
+    if view is None or not hasattr(view, "fitAll"):
+        return
+    try:
+        if isometric:
+            view.viewIsometric()
+        view.fitAll()
+    except (RuntimeError, AttributeError):
+        pass
+
+
+def set_visible(obj, visible: bool) -> None:
+    """Show or hide ``obj`` (ignores objects already gone)."""
+    try:
+        obj.Visibility = bool(visible)
+    except (AttributeError, ReferenceError, RuntimeError):
+        pass
