@@ -62,7 +62,13 @@ def build(doc=None, analysis=None, fuse: bool = True):
             doc.recompute()
             meshes = {s.Analysis.Mesh.Name: s.Analysis.Mesh for s in sets
                       if s.Analysis is not None and s.Analysis.Mesh is not None}
-            for obj in [*meshes.values(), *sets]:
+            # hide every set of the analyses built from, the disabled ones too
+            from freecad_pcs.cad.objects import sets_of
+
+            analyses = {s.Analysis.Name: s.Analysis for s in sets if s.Analysis is not None}
+            all_sets = {o.Name: o for a in analyses.values() for o in sets_of(a)}
+            all_sets.update({o.Name: o for o in sets})
+            for obj in [*meshes.values(), *all_sets.values()]:
                 common.set_visible(obj, False)
     except Exception as exc:  # noqa: BLE001 - the transaction was aborted; one line
         common.report_error(BUILD_UNDO, exc)
