@@ -277,7 +277,7 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
         sweeps = None
     if sweeps is not None and params.describe_sweeps:
         sweeps.describe_sets(result, model)
-    default_selection(result.sets)
+    default_selection(result.sets, result.sections)
     clock.stop()
 
     result.summary.update({
@@ -333,20 +333,39 @@ def _size_order(labels) -> dict:
     return {u: i for i, u in enumerate(order)}
 
 
-def default_selection(sets: list) -> None:
+def default_selection(sets: list, sections=None, explained_share: float = 0.6) -> None:
     """Mark the sets a reconstruction builds unless the user chooses otherwise (``enabled``).
 
-    Sets that explain the same region (``ambiguous_with``) are different design intents; by
-    default the one with the most evidence is built: the most full (closed) sections first,
-    since only closed profiles make solids, then the most sections (the paper's density
-    criterion, Sec. 7.1). A set whose kind is unknown, or that has no closed section, is not
-    built by default. The user can switch any of them in the ChooseSets panel.
+    Sets that explain the same region are different design intents; by default the one with
+    the most evidence is built: the most full (closed) sections first, since only closed
+    profiles make solids, then the most sections (the paper's density criterion, Sec. 7.1).
+    A set is left out when it is ``ambiguous_with`` an enabled set, or when most
+    (``explained_share``) of its section points lie on the sections of sets already enabled
+    (within 0.6 of their section spacing): a shaft's lengthwise profiles run over the rings
+    of its steps. Sets of unknown kind or without a closed section are not built by default.
+    The user can switch any of them in the ChooseSets panel.
     """
+    from scipy.spatial import cKDTree
+
     def evidence(st):
         return (st.get("n_full", 0) + 0.25 * (st.get("n_sections", 0) - st.get("n_full", 0)))
 
-    by_id = {st["id"]: st for st in sets}
-    enabled = set()
+    def points_of(st):
+        pts = [sections[i].points for i in st["section_ids"]]
+        return np.vstack(pts) if pts else np.zeros((0, 3))
+
+    def spacing(st):
+        cen = np.array([sections[i].centroid for i in st["section_ids"]])
+        if len(cen) < 2:
+            return 0.0
+        # distinct positions only: several seeds often give the very same ring
+        size = float(np.ptp(cen, axis=0).max()) or 1.0
+        d, _ = cKDTree(cen).query(cen, k=min(len(cen), 8))
+        d = d[:, 1:].ravel()
+        d = d[d > 1e-3 * size]
+        return float(np.median(d)) if len(d) else 0.0
+
+    enabled, trees = set(), []
     for st in sorted(sets, key=lambda s: (-evidence(s), s["id"])):
         reason = "most evidence in its region"
         ok = True
@@ -359,11 +378,23 @@ def default_selection(sets: list) -> None:
                 if other in enabled:
                     ok, reason = False, f"same region as set {other}, which has more evidence"
                     break
+        if ok and sections is not None and trees:
+            pts = points_of(st)
+            covered = np.zeros(len(pts), dtype=bool)
+            for other_id, tree, tol in trees:
+                d, _ = tree.query(pts, distance_upper_bound=tol)
+                covered |= np.isfinite(d)
+            if len(pts) and covered.mean() > explained_share:
+                ok = False
+                reason = f"{100 * covered.mean():.0f}% of its sections lie on enabled sets"
         st["enabled"] = ok
         st["default_reason"] = reason
         if ok:
             enabled.add(st["id"])
-    del by_id
+            if sections is not None:
+                pts = points_of(st)
+                if len(pts):
+                    trees.append((st["id"], cKDTree(pts), 0.6 * spacing(st) + 1e-9))
 
 
 def build_sets(result: PcsResult, labels) -> list:

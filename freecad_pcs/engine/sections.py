@@ -384,7 +384,7 @@ def iterate_plane(index: SlicingIndex, p: np.ndarray, n0: np.ndarray,
         else:
             since_best += 1
         if float(n_new @ n) >= cos_tol:
-            if best is cur and float(n_new @ n) < np.cos(np.radians(0.05)):
+            if best is cur and float(n_new @ n) < np.cos(np.radians(0.2)):
                 # polish: one more slice at the fixed point, kept unless clearly worse
                 pol = _polish(index, p, n_new, params, dev_tol, jump_tol, it + 1)
                 if pol is not None and _score(pol) <= 1.5 * _score(best) + 1e-9:
