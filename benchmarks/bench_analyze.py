@@ -62,7 +62,9 @@ def back_half(n_target=2000):
           f"embedding {stages['embedding']:.2f}, clustering {stages['clustering']:.2f}); "
           f"sweeps {res.timings['sweeps']:.2f} s; wall {dt:.2f} s; "
           f"peak traced {peak / 2**20:.0f} MiB, max RSS {rss1 / 1024:.0f} MiB "
-          f"(before {rss0 / 1024:.0f} MiB); {len(res.sets)} sets")
+          f"(before {rss0 / 1024:.0f} MiB); {len(res.sets)} sets; "
+          f"{res.summary.get('distinct_sections')} distinct sections went to the embedding "
+          f"and clustering")
 
 
 def _after_sections(model, secs):
