@@ -3,7 +3,8 @@
 Two methods:
 
 ``"tessellation"`` (default)
-    The shape is tessellated finely (chord tolerance ``tolerance``, default 1e-3 of its size)
+    The shape is tessellated finely (chord tolerance ``tolerance``, default 1e-3 of its size,
+    1e-2 with free-form faces)
     and each point's distance to the triangles is computed exactly with numpy, the candidate
     triangles found through a k-d tree of surface samples with a bound that proves no other
     triangle is nearer. Every point is measured: 10k mesh points take about a second. The
@@ -92,7 +93,8 @@ def mesh_deviation(points_or_mesh, shape, method: str = "tessellation",
         Measure a random sample of at most this many points (default: all for
         ``"tessellation"``, :data:`EXACT_MAX_POINTS` for ``"exact"``).
     tolerance : float, optional
-        Tessellation chord tolerance; default 1e-3 of the shape's bounding-box diagonal.
+        Tessellation chord tolerance; default :func:`default_tolerance` (1e-3 of the shape's
+        bounding-box diagonal, 1e-2 when it has B-spline faces).
     random_state : int
         Seed of the sample.
 
@@ -127,10 +129,25 @@ def mesh_deviation(points_or_mesh, shape, method: str = "tessellation",
                      method=method, seconds=time.perf_counter() - began)
 
 
+#: Default chord tolerance (fraction of the bounding-box diagonal) for shapes made only of
+#: planes, cylinders, cones, spheres and tori, and for shapes with free-form faces: OCC's
+#: tessellation of lofted B-spline faces at 1e-3 took 49 s (886k triangles) on the rocker
+#: arm's part, 0.5 s at 1e-2.
+TOL_ANALYTIC = 1e-3
+TOL_FREEFORM = 1e-2
+
+
+def default_tolerance(shape) -> float:
+    """Chord tolerance for ``shape``: finer when all its faces are analytic."""
+    diag = float(shape.BoundBox.DiagonalLength) or 1.0
+    free = any("BSpline" in type(f.Surface).__name__ or "Bezier" in type(f.Surface).__name__
+               for f in shape.Faces)
+    return (TOL_FREEFORM if free else TOL_ANALYTIC) * diag
+
+
 def shape_triangles(shape, tolerance: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Return ``(vertices (n, 3), faces (m, 3))`` of the shape's tessellation."""
-    diag = float(shape.BoundBox.DiagonalLength) or 1.0
-    tol = float(tolerance) if tolerance else 1e-3 * diag
+    tol = float(tolerance) if tolerance else default_tolerance(shape)
     verts, tris = shape.tessellate(tol)
     v = np.array([(p.x, p.y, p.z) for p in verts], dtype=np.float64).reshape(-1, 3)
     f = np.array(tris, dtype=np.int64).reshape(-1, 3)
