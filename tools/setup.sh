@@ -15,13 +15,16 @@ command -v xvfb-run >/dev/null 2>&1 || need_apt+=(xvfb)
 /usr/bin/python3 -c "import sklearn" >/dev/null 2>&1 || need_apt+=(python3-sklearn)
 /usr/bin/python3 -c "import matplotlib" >/dev/null 2>&1 || need_apt+=(python3-matplotlib)
 /usr/bin/python3 -c "import ensurepip, venv" >/dev/null 2>&1 || need_apt+=(python3-venv)
+# software OpenGL for the GUI tier under Xvfb, and xauth for xvfb-run (both only Recommends)
+dpkg -s libgl1-mesa-dri >/dev/null 2>&1 || need_apt+=(libgl1-mesa-dri)
+command -v xauth >/dev/null 2>&1 || need_apt+=(xauth)
 if [ ${#need_apt[@]} -gt 0 ]; then
     echo "setup: installing ${need_apt[*]} (apt)"
     SUDO=""
     if [ "$(id -u)" != 0 ]; then SUDO="sudo"; fi
     export DEBIAN_FRONTEND=noninteractive
     $SUDO apt-get update -q
-    $SUDO apt-get install -y -q --no-install-recommends "${need_apt[@]}" xauth
+    $SUDO apt-get install -y -q --no-install-recommends "${need_apt[@]}"
 fi
 
 if [ ! -x .venv/bin/python ]; then
