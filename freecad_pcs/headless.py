@@ -74,12 +74,17 @@ def run_demo(out_dir, sample="tee", seeds=400) -> int:
 
     Writes ``<sample>.stl`` (the sample mesh), ``part.FCStd``, ``part.step``, ``report.json``,
     ``result.json`` (the engine's), ``sections.csv`` (resampled sections per set),
-    ``sets.png`` (the mesh with its sets) and ``part.png`` (the built part, drawn from its
-    tessellation with matplotlib: freecadcmd has no 3D view).
+    ``sections.png`` (full and partial PCS), ``sets.png`` (the mesh with its sets) and
+    ``part.png`` (the built part, drawn from its tessellation with matplotlib: freecadcmd has
+    no 3D view).
     """
     job = {"task": "demo", "out_dir": _abs(out_dir), "sample": str(sample),
            "seeds": int(seeds), "random_seed": 0}
-    return _dispatch(job)
+    code = _dispatch(job)
+    if code == EXIT_OK and os.path.isdir(job["out_dir"]):
+        names = ", ".join(sorted(os.listdir(job["out_dir"])))
+        print(f"demo outputs in {job['out_dir']}: {names}")
+    return code
 
 
 def _abs(path):
@@ -282,7 +287,8 @@ def _check_out(path, what):
 def reconstruct(job: dict, extras: dict | None = None) -> dict:
     """Inside FreeCAD: the reconstruct job; returns the report (also written if asked).
 
-    ``extras`` (demo): ``{"sets_png", "part_png", "result_json", "sections_csv"}`` paths.
+    ``extras`` (demo): ``{"sets_png", "sections_png", "part_png", "result_json",
+    "sections_csv"}`` paths.
     """
     import FreeCAD
     import Mesh
@@ -385,6 +391,12 @@ def _extras(extras, analysis, set_objs, built, shape, warnings):
         model = objects.working_model(analysis)
         plot_sets(model, result, extras["sets_png"],
                   title=f"{analysis.Mesh.Label}: {len(result.sets)} sets")
+    if extras.get("sections_png"):
+        from freecad_pcs.engine.plot import plot_pcs
+
+        model = model or objects.working_model(analysis)
+        plot_pcs(model, result.sections, extras["sections_png"],
+                 title=f"{analysis.Mesh.Label}: {len(result.sections)} PCS")
     if extras.get("part_png"):
         if shape is None:
             warnings.append("no part: part.png not drawn")
@@ -495,6 +507,7 @@ def demo(job: dict) -> dict:
            "report": os.path.join(out_dir, "report.json"), "seeds": job["seeds"],
            "random_seed": job.get("random_seed", 0)}
     extras = {"sets_png": os.path.join(out_dir, "sets.png"),
+              "sections_png": os.path.join(out_dir, "sections.png"),
               "part_png": os.path.join(out_dir, "part.png"),
               "result_json": os.path.join(out_dir, "result.json"),
               "sections_csv": os.path.join(out_dir, "sections.csv")}
