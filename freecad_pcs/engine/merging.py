@@ -17,6 +17,24 @@ from __future__ import annotations
 import numpy as np
 
 
+def _union_find(n: int):
+    """``find`` and ``union`` over 0..n-1; the smaller id becomes the root."""
+    parent = list(range(n))
+
+    def find(x):
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    def union(a, b):
+        ra, rb = find(a), find(b)
+        if ra != rb:
+            parent[max(ra, rb)] = min(ra, rb)
+
+    return find, union
+
+
 def renumber(labels) -> np.ndarray:
     """Labels renumbered 0..M-1 in order of first appearance; -1 stays -1."""
     lab = np.asarray(labels, dtype=np.int64)
@@ -79,13 +97,7 @@ def merge_adjacent_sets(labels, neighbors, vectors, tol: float = 0.25,
     for c in range(n_sets):
         sel = dist[same & (lab[:, None] == c)]
         intra[c] = np.median(sel) if sel.size else np.inf
-    parent = list(range(n_sets))
-
-    def find(x):
-        while parent[x] != x:
-            parent[x] = parent[parent[x]]
-            x = parent[x]
-        return x
+    find, union = _union_find(n_sets)
 
     for idx in np.argsort(med, kind="stable"):
         sa, sb = int(uk[idx] // n_sets), int(uk[idx] % n_sets)
@@ -95,9 +107,7 @@ def merge_adjacent_sets(labels, neighbors, vectors, tol: float = 0.25,
         limit = min(max(tol, ratio * base), cap) if np.isfinite(base) else tol
         if med[idx] > limit or count[idx] < min_edges:
             continue
-        ra, rb = find(sa), find(sb)
-        if ra != rb:
-            parent[max(ra, rb)] = min(ra, rb)
+        union(sa, sb)
     roots = np.array([find(x) for x in range(n_sets)])
     merged = np.where(lab >= 0, roots[np.maximum(lab, 0)], -1)
     return renumber(merged)
@@ -165,13 +175,7 @@ def merge_coaxial_sets(labels, desc, params=None, min_size: int = 5, max_angle_d
         mat = float(np.sign(np.sum(desc.material[idx])))
         info[c] = (axis, mid, size, rep, mat)
     keys = sorted(info)
-    parent = list(range(n_sets))
-
-    def find(x):
-        while parent[x] != x:
-            parent[x] = parent[parent[x]]
-            x = parent[x]
-        return x
+    find, union = _union_find(n_sets)
 
     for ai, a in enumerate(keys):
         ax_a, mid_a, size_a, rep_a, mat_a = info[a]
@@ -188,9 +192,7 @@ def merge_coaxial_sets(labels, desc, params=None, min_size: int = 5, max_angle_d
             v = pair_vectors(desc, np.array([rep_a]), np.array([rep_b]), params)[0]
             if v[2] > max_scale / params.s_scale or v[3] > max_shape:
                 continue
-            ra, rb = find(a), find(b)
-            if ra != rb:
-                parent[max(ra, rb)] = min(ra, rb)
+            union(a, b)
     roots = np.array([find(x) for x in range(n_sets)])
     merged = np.where(lab >= 0, roots[np.maximum(lab, 0)], -1)
     return renumber(merged)
