@@ -9,7 +9,6 @@ import argparse
 import logging
 import os
 import sys
-import time
 
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -86,33 +85,13 @@ def _check_out(path):
 
 
 def cmd_sections(args) -> int:
-    from freecad_pcs.engine import meshprep
-    from freecad_pcs.engine.resultio import PcsResult
-    from freecad_pcs.engine.sections import SectionParams, compute_sections
-    from freecad_pcs.engine.seeds import select_seeds
+    from freecad_pcs.engine.pipeline import AnalysisParams, analyze_mesh
 
     _check_mesh_arg(args.mesh)
     _check_out(args.out)
-    timings = {}
-    t0 = time.perf_counter()
-    v, f = meshprep.load_mesh_arrays(args.mesh)
-    timings["load"] = time.perf_counter() - t0
-    t = time.perf_counter()
-    model = meshprep.prepare_arrays(v, f, path=args.mesh)
-    timings["curvature"] = time.perf_counter() - t
-    t = time.perf_counter()
-    seeds = select_seeds(model, args.seeds, args.random_seed)
-    timings["seeds"] = time.perf_counter() - t
-    t = time.perf_counter()
-    sp = SectionParams()
-    sections = compute_sections(model, seeds, sp)
-    timings["sections"] = time.perf_counter() - t
-    timings["total"] = time.perf_counter() - t0
-    params = {"n_seeds": args.seeds, "random_state": args.random_seed,
-              "sections": sp.as_dict()}
-    res = PcsResult(mesh=model.info(), params=params, sections=sections, timings=timings,
-                    summary={"seeds": int(len(seeds)), "sections": len(sections),
-                             "full": int(sum(s.closed for s in sections))})
+    params = AnalysisParams(n_seeds=args.seeds, random_state=args.random_seed)
+    res, model = analyze_mesh(args.mesh, params, stop_after="sections")
+    sections, timings = res.sections, res.timings
     res.to_json(args.out)
     if args.plot:
         from freecad_pcs.engine.plot import plot_pcs
@@ -121,7 +100,7 @@ def cmd_sections(args) -> int:
                  f"{len(sections)} PCS")
     nf = res.summary["full"]
     print(f"{os.path.basename(args.mesh)}: {len(sections)} sections ({nf} full, "
-          f"{len(sections) - nf} partial) from {len(seeds)} seeds in "
+          f"{len(sections) - nf} partial) from {res.summary['seeds']} seeds in "
           f"{timings['sections']:.2f} s -> {args.out}")
     return EXIT_OK
 

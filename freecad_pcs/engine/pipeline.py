@@ -100,7 +100,8 @@ class _Clock:
 
 
 def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, cancel=None,
-                 path: str = "") -> tuple[PcsResult, meshprep.MeshModel]:
+                 path: str = "", stop_after: str | None = None
+                 ) -> tuple[PcsResult, meshprep.MeshModel]:
     """Run the whole engine.
 
     Parameters
@@ -108,6 +109,7 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
     mesh : str (a file path), ``trimesh.Trimesh``, ``(vertices, faces)`` or a MeshModel
     progress : callable(stage: str, fraction: float, message: str), optional
     cancel : callable() -> bool, optional; when it returns True the run raises ``Cancelled``
+    stop_after : "sections", optional: return after the PCS stage (the ``sections`` command)
 
     Returns
     -------
@@ -148,8 +150,9 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
     result = PcsResult(mesh=model.info(), params=params.as_dict(), sections=sections)
     result.summary = {"seeds": int(len(seeds)), "sections": n,
                       "full": int(sum(s.closed for s in sections))}
-    if n < 3:
-        result.summary["note"] = f"only {n} sections: nothing to cluster"
+    if n < 3 or stop_after == "sections":
+        if n < 3:
+            result.summary["note"] = f"only {n} sections: nothing to cluster"
         result.timings = {**clock.timings, "total": time.perf_counter() - t_all}
         return result, model
     sp = params.similarity_params()

@@ -55,9 +55,10 @@ class SlicingIndex:
     """Faces bucketed in a uniform grid of cells, so a plane only touches the cells it crosses.
 
     Each face goes into the cell of its centroid; a face can only cross a plane if its cell
-    centre lies within ``margin`` (half the cell diagonal plus the largest centroid-to-vertex
-    distance) of it. The cells a plane selects hold the faces along its intersection curve, so
-    the cost of a slice grows with the length of the intersection, not with the mesh size.
+    centre lies within the cell's reach (the farthest any of its faces extends from the centre)
+    of it, and then only if its own centroid lies within its radius. The cells a plane selects
+    hold the faces along its intersection curve, so the cost of a slice grows with the length
+    of the intersection, not with the mesh size.
     """
 
     def __init__(self, model: MeshModel, cell_edges: float = 2.0):
@@ -91,7 +92,6 @@ class SlicingIndex:
         self.cell_reach = np.zeros(len(ucell))
         np.maximum.at(self.cell_reach, inv, reach)
         self.cell_reach += 1e-9 * model.bbox_diagonal
-        self.margin = float(self.cell_reach.max())
         # scratch array mapping a mesh edge to a local node (reused by every slice)
         self._edge_slot = np.zeros(len(model.edges), dtype=np.int64)
 
@@ -231,7 +231,7 @@ def _cut_chain(points, normals, start, closed, n, dev_tol, jump_tol,
     # a crease where the angle to the plane steps: the normal turns sharply across a few points
     # and the mean angle to the plane differs on the two sides (another sweep begins; a box
     # corner turns as sharply but keeps the angle, so it stays one section)
-    if k >= 8 and crease_step is not None:
+    if k >= 8:
         w = 3
         if closed:
             dv = np.concatenate([dev[-w:], dev, dev[:w + 1]])

@@ -6,7 +6,7 @@ They hold numpy arrays and plain numbers only, so every stage's output can be wr
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -88,13 +88,3 @@ def polyline_centroid(points: np.ndarray, closed: bool) -> np.ndarray:
     if w.sum() <= 0:
         return p.mean(axis=0)
     return (mid * w[:, None]).sum(axis=0) / w.sum()
-
-
-@dataclass
-class StageTimer:
-    """Collects wall-clock seconds per stage name."""
-
-    timings: dict = field(default_factory=dict)
-
-    def add(self, name: str, seconds: float) -> None:
-        self.timings[name] = self.timings.get(name, 0.0) + float(seconds)

@@ -84,7 +84,26 @@ def swatch_xpm(color: str, enabled: bool = True, size: int = 16) -> str:
         f'"{line}"' for line in lines) + "};\n"
 
 
-class ViewProviderPcsAnalysis:
+class _Stateless:
+    """View providers keep no state of their own: everything is in the document object.
+
+    FreeCAD 0.21+ calls dumps/loads, 0.20 calls __getstate__/__setstate__.
+    """
+
+    def dumps(self):
+        return None
+
+    def loads(self, state):
+        return None
+
+    def __getstate__(self):
+        return self.dumps()
+
+    def __setstate__(self, state):
+        return self.loads(state)
+
+
+class ViewProviderPcsAnalysis(_Stateless):
     """View provider proxy of a ``PcsAnalysis``: icon, its sets group as child, double-click
     opens the Choose sets panel."""
 
@@ -146,21 +165,9 @@ class ViewProviderPcsAnalysis:
         action.triggered.connect(lambda: self.doubleClicked(vobj))
         menu.addAction(action)
 
-    # FreeCAD 0.21+ calls dumps/loads; 0.20 calls __getstate__/__setstate__. Nothing to keep.
-    def dumps(self):
-        return None
-
-    def loads(self, state):
-        return None
-
-    def __getstate__(self):
-        return self.dumps()
-
-    def __setstate__(self, state):
-        return self.loads(state)
 
 
-class ViewProviderPcsSet:
+class ViewProviderPcsSet(_Stateless):
     """View provider proxy of a ``PcsSet``: its sections drawn in the set's ``Color``, thick
     when enabled, thin and faded when not."""
 
@@ -195,17 +202,6 @@ class ViewProviderPcsSet:
     def onChanged(self, vobj, prop):  # noqa: N802 - FreeCAD's name
         pass
 
-    def dumps(self):
-        return None
-
-    def loads(self, state):
-        return None
-
-    def __getstate__(self):
-        return self.dumps()
-
-    def __setstate__(self, state):
-        return self.loads(state)
 
 
 #: Proxy type of a document object -> its view provider class (the registry ``attach`` uses).

@@ -170,9 +170,6 @@ def test_alternatives_are_other_labelings(analysed):
             assert len(alt["labels"]) == len(res.sections)
             assert alt["n_sets"] == max(alt["labels"]) + 1
     assert found >= 1
-    for alt in res.alternatives:
-        assert len(alt["labels"]) == len(res.sections)
-        assert alt["n_sets"] == max(alt["labels"]) + 1
 
 
 def test_progress_and_cancel(sample_cache):
