@@ -95,6 +95,7 @@ def main(argv=None):
     ap.add_argument("names", nargs="*")
     ap.add_argument("--seeds", type=int, default=400)
     ap.add_argument("--out", default="out/eval")
+    ap.add_argument("--random-state", type=int, default=0)
     ap.add_argument("--no-sweeps", action="store_true", help="skip the sweeps stage")
     args = ap.parse_args(argv)
     names = args.names or sorted(samples.SAMPLES)
@@ -103,8 +104,9 @@ def main(argv=None):
     for name in names:
         s = samples.make_sample(name)
         t = time.perf_counter()
-        res, model = analyze_mesh(s.mesh, AnalysisParams(n_seeds=args.seeds,
-                                                          describe_sweeps=not args.no_sweeps))
+        prm = AnalysisParams(n_seeds=args.seeds, random_state=args.random_state,
+                             describe_sweeps=not args.no_sweeps)
+        res, model = analyze_mesh(s.mesh, prm)
         dt = time.perf_counter() - t
         ev = evaluate(s, res)
         plot_sets(model, res, os.path.join(args.out, f"{name}.png"),

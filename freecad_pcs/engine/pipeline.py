@@ -260,15 +260,17 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
     result.labels = labels
     result.sets = build_sets(result, labels)
     alts = []
-    seen_alt = {tuple(labels_in.tolist())}
+    # compared after the fragments are dropped: two AP solutions that differ only in
+    # fragments are one labelling for the user
+    seen_alt = {tuple(labels.tolist())}
     for alt in getattr(aap, "alternatives_", []) or []:
         lab = np.asarray(alt["labels"], dtype=np.int64)
         if params.merge_tol > 0:
             lab = merged(lab)
-        if tuple(lab.tolist()) in seen_alt:
-            continue
-        seen_alt.add(tuple(lab.tolist()))
         full = _renumber_by_size(dissolve_small_sets(to_all(lab), min_size))
+        if tuple(full.tolist()) in seen_alt:
+            continue
+        seen_alt.add(tuple(full.tolist()))
         alts.append({"n_sets": int(full.max() + 1), "silhouette": _silhouette(
             emb.Y, full[reps[keep]]), "ap_sets": int(alt["n_sets"]), "labels": full.tolist()})
     result.alternatives = alts

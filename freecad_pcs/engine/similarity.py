@@ -173,7 +173,6 @@ def pair_vectors(desc: SectionDescriptors, i: np.ndarray, j: np.ndarray,
     i = np.asarray(i, dtype=np.int64)
     j = np.asarray(j, dtype=np.int64)
     out = np.zeros((len(i), 5))
-    n = desc.z.shape[2]
     for a in range(0, len(i), chunk):
         ii, jj = i[a:a + chunk], j[a:a + chunk]
         ci, cj = desc.centroids[ii], desc.centroids[jj]
@@ -189,7 +188,8 @@ def pair_vectors(desc: SectionDescriptors, i: np.ndarray, j: np.ndarray,
             k = np.flatnonzero(both_closed)
             fi = desc.fz[ii[k], 0][:, None, :]  # (p,1,n)
             fj = desc.fz[jj[k]]  # (p,4,n)
-            corr = np.fft.ifft(fi * np.conj(fj), axis=2) * n  # sum_k z_i[k] conj(z_j[k-s])
+            # ifft(F_i conj F_j)[s] = sum_k z_i[k] conj(z_j[k-s]) (numpy's ifft carries the 1/n)
+            corr = np.fft.ifft(fi * np.conj(fj), axis=2)
             best[k] = np.abs(corr).max(axis=(1, 2))
         if (~both_closed).any():
             k = np.flatnonzero(~both_closed)

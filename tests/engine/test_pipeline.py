@@ -20,11 +20,9 @@ from conftest import REPO, shared_mesh
 sys.path.insert(0, os.path.join(REPO, "benchmarks"))
 import eval_samples  # noqa: E402
 
-# Every part meets the issue's bar at the default seeds, except plate_boss: sections through
-# the boss's own centre plane are (correctly) full inverted-T profiles of plate + boss and
-# land with the plate's rectangles; it is held to what it reaches (see docs/quality.md).
+# every generated part meets the issue's bar (purity, coverage, set count) at the default seeds
 PARTS = ["airfoil", "box", "box_cylinders", "cone_frustum", "curved_sweep", "cylinder", "mug",
-         "spring", "stepped_shaft", "tee", "torus", "torus_arc"]
+         "plate_boss", "spring", "stepped_shaft", "tee", "torus", "torus_arc"]
 
 
 @pytest.fixture(scope="module")
@@ -47,14 +45,6 @@ def test_sets_are_pure_cover_components_and_are_few(analysed, name):
     s, res, _ = analysed(name)
     ev = eval_samples.evaluate(s, res)
     assert ev["min_purity"] >= 0.9, ev
-    assert ev["covered"], ev["coverage"]
-    assert ev["sets"] <= 3 * ev["components"], ev
-
-
-def test_plate_boss_reaches_its_measured_level(analysed):
-    s, res, _ = analysed("plate_boss")
-    ev = eval_samples.evaluate(s, res)
-    assert ev["min_purity"] >= 0.8 and ev["mean_purity"] >= 0.9, ev
     assert ev["covered"], ev["coverage"]
     assert ev["sets"] <= 3 * ev["components"], ev
 
@@ -105,6 +95,57 @@ def test_similarity_is_zero_for_same_section_from_another_start_point():
     v = pair_vectors(d, [0], [1], SimilarityParams())[0]
     assert v[2] == pytest.approx(1.0)  # twice the size: S = 1 doubling
     assert v[3] == pytest.approx(0, abs=1e-6)  # same shape
+
+
+def _polygon_section(i, corners, start=0, reverse=False):
+    """A closed planar polygon (z = 0) densely sampled, from corner ``start``."""
+    c = np.asarray(corners, float)
+    c = np.roll(c, -start, axis=0)
+    if reverse:
+        c = c[::-1]
+    pts = []
+    for a, b in zip(c, np.roll(c, -1, axis=0)):
+        t = np.linspace(0, 1, 40, endpoint=False)[:, None]
+        pts.append(a + t * (b - a))
+    p2 = np.vstack(pts)
+    p3 = np.column_stack([p2, np.zeros(len(p2))])
+    rad = p3 - p3.mean(axis=0)
+    nrm = rad / np.linalg.norm(rad, axis=1)[:, None]
+    return Section(id=i, seed_vertex=i, origin=p3[0], normal=np.array([0.0, 0, 1]),
+                   points=p3, normals=nrm, closed=True, gauss_fit_error=0.0)
+
+
+RECT = [(-30, 0), (30, 0), (30, 10), (-30, 10)]
+TEE = [(-30, 0), (30, 0), (30, 10), (12, 10), (12, 40), (-12, 40), (-12, 10), (-30, 10)]
+SQUARE = [(-5, -5), (5, -5), (5, 5), (-5, 5)]
+
+
+def _brute_force_d(desc, i, j):
+    """1 - max |<z_i, variant(z_j) shifted>|^2 over every cyclic shift, by plain loops."""
+    zi = desc.z[i, 0]
+    best = 0.0
+    for v in range(4):
+        for s in range(len(zi)):
+            best = max(best, abs(np.vdot(np.roll(desc.z[j, v], s), zi)))
+    return 1.0 - best ** 2
+
+
+def test_shape_term_of_closed_sections_matches_brute_force():
+    # regression: the FFT correlation was n times too large, so D was clipped to 0 for every
+    # closed pair and a T-profile looked like the plate's rectangle
+    secs = [_polygon_section(0, RECT), _polygon_section(1, TEE), _polygon_section(2, SQUARE),
+            _polygon_section(3, RECT, start=2, reverse=True)]
+    secs.append(_section(4, [0, 0, 0], [0, 0, 1], r=5.0))
+    d = describe_sections(secs)
+    sp = SimilarityParams()
+    pairs = [(0, 1), (1, 0), (0, 2), (2, 4), (1, 3), (0, 3)]
+    v = pair_vectors(d, [a for a, _ in pairs], [b for _, b in pairs], sp)
+    for (a, b), row in zip(pairs, v):
+        assert row[3] * sp.d_scale == pytest.approx(_brute_force_d(d, a, b), abs=1e-9)
+    assert v[0, 3] * sp.d_scale > 0.2  # rectangle vs T: clearly another shape
+    assert v[0, 3] == pytest.approx(v[1, 3])  # symmetric
+    assert 0.005 < v[3, 3] * sp.d_scale < 0.1  # square vs circle: close, not equal
+    assert v[5, 3] == pytest.approx(0, abs=1e-6)  # same rectangle, other start and direction
 
 
 def test_resample_equal_spacing():
