@@ -126,7 +126,7 @@ def dissolve_small_sets(labels, min_size: int) -> np.ndarray:
 
 def merge_coaxial_sets(labels, desc, params=None, min_size: int = 5, max_angle_deg: float = 3.0,
                        max_offset: float = 0.15, max_scale: float = 0.15,
-                       max_shape: float = 0.5) -> np.ndarray:
+                       max_shape: float = 0.5, straight_share: float = 60.0) -> np.ndarray:
     """Union straight sets that are pieces of one extrusion interrupted by another feature.
 
     A cylinder running through a cube gives two stubs on either side of it; they are not
@@ -135,7 +135,8 @@ def merge_coaxial_sets(labels, desc, params=None, min_size: int = 5, max_angle_d
     along them), their axes coincide (angle below ``max_angle_deg``, the other set's centroid
     within ``max_offset`` section sizes of the axis), and their sections agree in size
     (``|log2|`` ratio below ``max_scale``), shape (normalised D below ``max_shape``) and
-    material side.
+    material side. A set counts as straight when ``straight_share`` percent of its sections
+    lie within those bounds.
 
     Parameters
     ----------
@@ -154,21 +155,23 @@ def merge_coaxial_sets(labels, desc, params=None, min_size: int = 5, max_angle_d
         idx = np.flatnonzero(lab == c)
         if len(idx) < min_size:
             continue
-        nrm = desc.normals[idx].copy()
-        nrm[nrm @ nrm[0] < 0] *= -1
-        axis = nrm.mean(axis=0)
-        axis /= np.linalg.norm(axis)
-        # straight: most normals parallel and most centroids on the axis (a few sections at a
-        # junction may lean: 80th percentiles, not maxima)
-        ang = np.degrees(np.arccos(np.clip(nrm @ axis, -1, 1)))
-        if np.percentile(ang, 80) > max_angle_deg:
+        nrm = desc.normals[idx]
+        # the axis is the medoid normal (the one most parallel to the others): a mean would
+        # lean with the odd tilted section, and a set of few representatives has one
+        medoid = int(np.argmax(np.abs(nrm @ nrm.T).sum(axis=1)))
+        axis = nrm[medoid] / np.linalg.norm(nrm[medoid])
+        # straight: most normals parallel and most centroids on the axis (sections at a
+        # junction may lean: a percentile, not the maximum)
+        ang = np.degrees(np.arccos(np.clip(np.abs(nrm @ axis), 0, 1)))
+        if np.percentile(ang, straight_share) > max_angle_deg:
             continue
         cen = desc.centroids[idx]
         mid = np.median(cen, axis=0)
         off = cen - mid
         radial = off - np.outer(off @ axis, axis)
         size = float(np.median(desc.size[idx]))
-        if np.percentile(np.linalg.norm(radial, axis=1), 80) > max_offset * max(size, 1e-300):
+        if (np.percentile(np.linalg.norm(radial, axis=1), straight_share)
+                > max_offset * max(size, 1e-300)):
             continue
         # the most central section represents the set's shape
         rep = idx[int(np.argmin(np.linalg.norm(radial, axis=1) + np.abs(off @ axis)))]
