@@ -60,3 +60,43 @@ def test_incoherent_set_is_rejected():
     assert merging.reject_incoherent_sets(lab, nb, good)[0].max() == 0
     out, rej = merging.reject_incoherent_sets(lab, nb, bad)
     assert out.max() == -1 and rej and rej[0]["median_turn_deg"] > 20
+
+
+def _circle(i, c, normal, r=5.0, n=60):
+    from freecad_pcs.engine.similarity import plane_basis
+    from freecad_pcs.engine.types import Section
+
+    normal = np.asarray(normal, float) / np.linalg.norm(normal)
+    u, v = plane_basis(normal)
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    pts = np.asarray(c, float) + r * (np.cos(t)[:, None] * u + np.sin(t)[:, None] * v)
+    return Section(id=i, seed_vertex=i, origin=pts[0], normal=normal, points=pts,
+                   normals=(pts - c) / r, closed=True, gauss_fit_error=0.0)
+
+
+def test_coaxial_stubs_merge_despite_one_tilted_section():
+    from freecad_pcs.engine.similarity import describe_sections
+
+    tilt = [1.0, 0.0, np.tan(np.radians(25.0))]
+    secs, lab = [], []
+    # set 0: four circles on the x axis left of an obstacle, one of them tilted by 25 degrees
+    for k, x in enumerate([-40.0, -35.0, -30.0, -25.0]):
+        secs.append(_circle(len(secs), [x, 0, 0], tilt if k == 1 else [1, 0, 0]))
+        lab.append(0)
+    # set 1: the same cylinder right of it
+    for x in [25.0, 30.0, 35.0, 40.0]:
+        secs.append(_circle(len(secs), [x, 0, 0], [1, 0, 0]))
+        lab.append(1)
+    # set 2: a parallel cylinder beside it (off the axis): another extrusion
+    for x in [-40.0, -30.0, -20.0, -10.0]:
+        secs.append(_circle(len(secs), [x, 30.0, 0], [1, 0, 0]))
+        lab.append(2)
+    # set 3: circles turning about z (a bend, not straight) on the axis's far end
+    for k in range(4):
+        a = np.radians(20.0 * k)
+        secs.append(_circle(len(secs), [60 + 10 * np.sin(a), 10 - 10 * np.cos(a), 0],
+                            [np.cos(a), np.sin(a), 0]))
+        lab.append(3)
+    out = merging.merge_coaxial_sets(np.array(lab), describe_sections(secs), min_size=3)
+    assert out[0] == out[4]  # the two stubs are one extrusion
+    assert len({out[0], out[8], out[12]}) == 3  # the side cylinder and the bend stay apart
