@@ -5,7 +5,9 @@
 1. ``analyze`` on rocker-arm.obj with 900 seeds, end to end, each stage's time
    (the paper: 1242 s for 889 PCS on a 21,804-vertex rocker arm, its Table 3);
 2. similarity + outliers + embedding + clustering for about 2,000 sections (box_cylinders at
-   200k faces with 2,100 seeds), time per stage and peak memory (tracemalloc + max RSS).
+   200k faces with 2,100 seeds; the rocker arm with 2,100 seeds), time per stage and peak
+   memory (tracemalloc + max RSS); and the rocker arm with 5,200 seeds, whose ~2,000 *distinct*
+   sections are the back half's real work (copies of one section are grouped first).
 """
 
 from __future__ import annotations
@@ -40,12 +42,20 @@ def whole(path, seeds=900):
     return total, res
 
 
-def back_half(n_target=2000):
-    """The stages after the sections, on ~n_target sections, with peak memory."""
-    mesh = make_benchmark_mesh(200_000)
-    model = meshprep.from_trimesh(mesh)
-    seeds = select_seeds(model, int(n_target * 1.05), 0)
+def back_half(n_target=2000, path=None, label="box_cylinders 200k faces"):
+    """The stages after the sections, on ~n_target sections, with peak memory.
+
+    ``path``: a mesh file instead of the generated box_cylinders part; ``n_target`` is then the
+    number of seeds (to reach a given number of *distinct* sections on a real scan).
+    """
+    if path is None:
+        model = meshprep.from_trimesh(make_benchmark_mesh(200_000))
+        seeds = select_seeds(model, int(n_target * 1.05), 0)
+    else:
+        model = meshprep.load_mesh(path)
+        seeds = select_seeds(model, n_target, 0)
     secs = compute_sections(model, seeds)
+    print(f"{label}: {len(seeds)} seeds")
     # feed the sections straight in: analyze_mesh on a model skips nothing else, so time the
     # stages through its own clock with a MeshModel input and read the per-stage timings
     tracemalloc.start()
@@ -84,6 +94,11 @@ def main():
     if os.path.exists(path):
         whole(path)
     back_half()
+    if os.path.exists(path):
+        # the back half's cost grows with the *distinct* sections (copies are grouped first):
+        # ~2,000 seeds on the rocker give ~1,000 distinct ones, ~5,000 seeds about 2,000
+        back_half(2100, path, "rocker-arm.obj")
+        back_half(5200, path, "rocker-arm.obj")
     return 0
 
 

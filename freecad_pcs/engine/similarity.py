@@ -130,34 +130,60 @@ class SectionDescriptors:
 
 def describe_sections(sections: list[Section], n_points: int = 100) -> SectionDescriptors:
     N = len(sections)
-    res = np.zeros((N, n_points, 3))
-    z = np.zeros((N, 4, n_points), dtype=np.complex128)
-    cent = np.zeros((N, 3))
-    nrm = np.zeros((N, 3))
-    size = np.zeros(N)
-    closed = np.zeros(N, dtype=bool)
-    material = np.zeros(N)
-    for i, s in enumerate(sections):
-        r = resample_polyline(s.points, n_points, s.closed)
-        res[i] = r
-        c = r.mean(axis=0)
-        cent[i] = c
-        q = r - c
-        rms = float(np.sqrt((q ** 2).sum() / n_points))
-        size[i] = rms
-        u, v = plane_basis(s.normal)
-        zz = (q @ u) + 1j * (q @ v)
-        norm = np.linalg.norm(zz)
-        zz = zz / norm if norm > 0 else zz
-        z[i, 0] = zz
-        z[i, 1] = np.conj(zz)
-        z[i, 2] = zz[::-1]
-        z[i, 3] = np.conj(zz[::-1])
-        nrm[i] = s.normal / np.linalg.norm(s.normal)
-        closed[i] = s.closed
-        out = np.einsum("ij,ij->i", s.points - c, s.normals)
-        rel = float(out.mean()) / max(float(np.abs(out).mean()), 1e-300)
-        material[i] = 1.0 if rel > 0.3 else (-1.0 if rel < -0.3 else 0.0)
+    n = n_points
+    closed = np.array([bool(s.closed) for s in sections], dtype=bool)
+    if N == 0:
+        e = np.zeros((0, 3))
+        return SectionDescriptors(e, e, np.zeros(0), np.zeros(0), closed,
+                                  np.zeros((0, 4, n), complex), np.zeros((0, 4, n), complex),
+                                  np.zeros((0, n, 3)))
+    # all sections resampled at once: one arc-length axis through every polyline (each
+    # shifted past the previous one), so a single interpolation serves them all; the same
+    # points as resample_polyline gives each
+    pts = [np.asarray(s.points, dtype=np.float64) for s in sections]
+    if any(len(p) < 2 for p in pts):
+        raise ValueError("every section needs at least 2 points")
+    loops = [np.vstack([p, p[:1]]) if c else p for p, c in zip(pts, closed)]
+    counts = np.array([len(p) for p in loops])
+    allp = np.vstack(loops)
+    ends = np.cumsum(counts)
+    first = ends - counts
+    seg = np.linalg.norm(np.diff(allp, axis=0), axis=1)
+    seg[ends[:-1] - 1] = 0.0  # no segment between one polyline and the next
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    s0 = cum[first]
+    total = cum[ends - 1] - s0
+    shift = np.cumsum(np.concatenate([[0.0], total[:-1] + 1.0]))  # 1.0 apart
+    axis_s = cum - np.repeat(s0 - shift, counts)
+    frac = np.where(closed[:, None], np.arange(n)[None, :] / n,
+                    np.linspace(0.0, 1.0, n)[None, :])
+    t = shift[:, None] + frac * total[:, None]
+    res = np.stack([np.interp(t.ravel(), axis_s, allp[:, k]) for k in range(3)], axis=1)
+    res = res.reshape(N, n, 3)
+    res[total <= 0] = allp[first[total <= 0]][:, None, :]
+    cent = res.mean(axis=1)
+    q = res - cent[:, None, :]
+    size = np.sqrt((q ** 2).sum(axis=(1, 2)) / n)
+    nrm = np.array([s.normal for s in sections], dtype=np.float64)
+    nrm /= np.linalg.norm(nrm, axis=1)[:, None]
+    # plane_basis of every normal at once
+    helper = np.where((np.abs(nrm[:, 0]) < 0.9)[:, None], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+    u = np.cross(nrm, helper)
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    v = np.cross(nrm, u)
+    zz = np.einsum("inj,ij->in", q, u) + 1j * np.einsum("inj,ij->in", q, v)
+    norm = np.linalg.norm(zz, axis=1)
+    zz = zz / np.where(norm > 0, norm, 1.0)[:, None]
+    z = np.stack([zz, np.conj(zz), zz[:, ::-1], np.conj(zz[:, ::-1])], axis=1)
+    # material side: do the surface normals point away from the centroid (mean over points)
+    raw = np.repeat(np.arange(N), [len(p) for p in pts])
+    allraw = np.vstack(pts)
+    alln = np.vstack([np.asarray(s.normals, dtype=np.float64) for s in sections])
+    out = np.einsum("ij,ij->i", allraw - cent[raw], alln)
+    num = np.bincount(raw, weights=out, minlength=N)
+    den = np.maximum(np.bincount(raw, weights=np.abs(out), minlength=N), 1e-300)
+    rel = num / den
+    material = np.where(rel > 0.3, 1.0, np.where(rel < -0.3, -1.0, 0.0))
     fz = np.fft.fft(z, axis=2)
     return SectionDescriptors(cent, nrm, size, material, closed, z, fz, res)
 
@@ -170,17 +196,35 @@ def pair_vectors(desc: SectionDescriptors, i: np.ndarray, j: np.ndarray,
     bore around it have the same shape, size and direction), else 0. It is our addition to
     the paper's four terms: without it a bored hole and its boss merge into one sweep.
     """
+    out = _cheap_terms(desc, i, j, params)
+    out[:, 3] = _shape_term(desc, i, j, params, chunk)
+    return out
+
+
+def _cheap_terms(desc: SectionDescriptors, i, j, params: SimilarityParams) -> np.ndarray:
+    """V_ij with every term but the shape D (column 3 left 0): a lower bound of |V_ij|."""
+    ii = np.asarray(i, dtype=np.int64)
+    jj = np.asarray(j, dtype=np.int64)
+    out = np.zeros((len(ii), 5))
+    si, sj = np.maximum(desc.size[ii], 1e-300), np.maximum(desc.size[jj], 1e-300)
+    out[:, 0] = (np.linalg.norm(desc.centroids[ii] - desc.centroids[jj], axis=1)
+                 / (0.5 * (si + sj) * 2.0) / params.t_scale)
+    cosn = np.abs(np.einsum("ij,ij->i", desc.normals[ii], desc.normals[jj]))
+    out[:, 1] = np.arccos(np.clip(cosn, 0.0, 1.0)) / (0.5 * np.pi) / params.r_scale
+    out[:, 2] = np.abs(np.log2(si / sj)) / params.s_scale
+    mi, mj = desc.material[ii], desc.material[jj]
+    out[:, 4] = ((mi * mj) < 0).astype(np.float64) * params.m_scale
+    return out
+
+
+def _shape_term(desc: SectionDescriptors, i, j, params: SimilarityParams,
+                chunk: int = 8192) -> np.ndarray:
+    """The aligned Procrustes shape distance D / d_scale of pairs (i[k], j[k]), (P,) float."""
     i = np.asarray(i, dtype=np.int64)
     j = np.asarray(j, dtype=np.int64)
-    out = np.zeros((len(i), 5))
+    out = np.zeros(len(i))
     for a in range(0, len(i), chunk):
         ii, jj = i[a:a + chunk], j[a:a + chunk]
-        ci, cj = desc.centroids[ii], desc.centroids[jj]
-        si, sj = np.maximum(desc.size[ii], 1e-300), np.maximum(desc.size[jj], 1e-300)
-        T = np.linalg.norm(ci - cj, axis=1) / (0.5 * (si + sj) * 2.0)
-        cosn = np.abs(np.einsum("ij,ij->i", desc.normals[ii], desc.normals[jj]))
-        R = np.arccos(np.clip(cosn, 0.0, 1.0)) / (0.5 * np.pi)
-        S = np.abs(np.log2(si / sj))
         both_closed = desc.closed[ii] & desc.closed[jj]
         best = np.zeros(len(ii))
         # closed pairs: best over all cyclic shifts via FFT cross-correlation
@@ -196,19 +240,19 @@ def pair_vectors(desc: SectionDescriptors, i: np.ndarray, j: np.ndarray,
             zi = desc.z[ii[k], 0][:, None, :]
             zj = desc.z[jj[k]]
             best[k] = np.abs((zi * np.conj(zj)).sum(axis=2)).max(axis=1)
-        D = np.clip(1.0 - best ** 2, 0.0, 1.0)
-        out[a:a + chunk, 0] = T / params.t_scale
-        out[a:a + chunk, 1] = R / params.r_scale
-        out[a:a + chunk, 2] = S / params.s_scale
-        out[a:a + chunk, 3] = D / params.d_scale
-        mi, mj = desc.material[ii], desc.material[jj]
-        out[a:a + chunk, 4] = ((mi * mj) < 0).astype(np.float64) * params.m_scale
+        out[a:a + chunk] = np.clip(1.0 - best ** 2, 0.0, 1.0) / params.d_scale
     return out
 
 
 def similarity_graph(sections: list[Section], params: SimilarityParams | None = None,
                      desc: SectionDescriptors | None = None) -> SimilarityGraph:
-    """k nearest neighbours of every section under |V_ij| (self excluded by index)."""
+    """k nearest neighbours of every section under |V_ij| (self excluded by index).
+
+    The candidates are the sections with the nearest centroids. The shape term (an FFT per
+    pair) is computed only where it can change the answer: |V| without it is a lower bound,
+    so after the k candidates of smallest bound are complete, only candidates whose bound is
+    within the k-th distance found so far need it. The result equals computing every pair.
+    """
     params = params or SimilarityParams()
     N = len(sections)
     if N < 2:
@@ -221,11 +265,27 @@ def similarity_graph(sections: list[Section], params: SimilarityParams | None = 
     cand = np.asarray(cand).reshape(N, kc)
     ii = np.repeat(np.arange(N), kc)
     jj = cand.ravel()
-    V = pair_vectors(desc, ii, jj, params).reshape(N, kc, -1)
-    dist = np.linalg.norm(V, axis=2)
-    dist[cand == np.arange(N)[:, None]] = np.inf  # self, by index (duplicates stay)
-    order = np.argsort(dist, axis=1, kind="stable")[:, :k]
+    V = _cheap_terms(desc, ii, jj, params).reshape(N, kc, -1)
+    bound = np.linalg.norm(V, axis=2)
+    bound[cand == np.arange(N)[:, None]] = np.inf  # self, by index (duplicates stay)
+    done = np.zeros((N, kc), dtype=bool)
+    first = np.argsort(bound, axis=1, kind="stable")[:, :k]
     rows = np.arange(N)[:, None]
+    done[rows, first] = True
+    done &= np.isfinite(bound)
+    have = np.zeros_like(done)
+    for _ in range(2):  # the second pass only completes what the first one's k-th admits
+        r, c = np.nonzero(done & ~have)
+        V[r, c, 3] = _shape_term(desc, r, cand[r, c], params)
+        have |= done
+        dist = np.where(done, np.linalg.norm(V, axis=2), np.inf)
+        kth = np.sort(dist, axis=1)[:, k - 1]
+        more = ~done & (bound <= kth[:, None])
+        if not more.any():
+            break
+        done |= more
+    dist = np.where(done, np.linalg.norm(V, axis=2), np.inf)
+    order = np.argsort(dist, axis=1, kind="stable")[:, :k]
     return SimilarityGraph(neighbors=cand[rows, order], vectors=V[rows, order],
                            distances=dist[rows, order])
 
@@ -255,8 +315,11 @@ def duplicate_groups(desc: SectionDescriptors, params: SimilarityParams | None =
     jj = cand.ravel()
     sel = ii < jj
     ii, jj = ii[sel], jj[sel]
-    V = pair_vectors(desc, ii, jj, params)
+    # the shape term only for pairs that coincide in everything else (|V| without it < eps)
+    V = _cheap_terms(desc, ii, jj, params)
     close = np.linalg.norm(V, axis=1) < eps
+    V[close, 3] = _shape_term(desc, ii[close], jj[close], params)
+    close[close] = np.linalg.norm(V[close], axis=1) < eps
     # leader grouping, not connected components: copies within eps of a leader join it, so a
     # chain of sections each slightly apart never collapses into one group
     rep = np.arange(N)

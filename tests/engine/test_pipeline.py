@@ -1,5 +1,6 @@
 """From sections to sweep sets (issue 3): the whole engine on generated parts and real meshes."""
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -146,6 +147,42 @@ def test_shape_term_of_closed_sections_matches_brute_force():
     assert v[0, 3] == pytest.approx(v[1, 3])  # symmetric
     assert 0.005 < v[3, 3] * sp.d_scale < 0.1  # square vs circle: close, not equal
     assert v[5, 3] == pytest.approx(0, abs=1e-6)  # same rectangle, other start and direction
+
+
+def test_similarity_graph_equals_every_pair_computed(rng):
+    # the graph computes the shape term only where it can matter: same answer as all pairs
+    secs = []
+    for i in range(60):
+        nrm = rng.normal(size=3) if i % 3 else [0, 0, 1]
+        if i % 2:
+            secs.append(_section(i, rng.uniform(-20, 20, 3), nrm, r=rng.uniform(3, 6)))
+        else:
+            w, h = rng.uniform(2, 8, 2)
+            sec = _polygon_section(i, [(-w, -h), (w, -h), (w, h), (-w, h)])
+            secs.append(dataclasses.replace(sec, points=sec.points + rng.uniform(-20, 20, 3)))
+    sp = SimilarityParams(k=6, n_candidates=80)  # every section is a candidate of every other
+    g = similarity_graph(secs, sp)
+    d = describe_sections(secs)
+    for i in range(len(secs)):
+        others = np.array([j for j in range(len(secs)) if j != i])
+        full = np.linalg.norm(pair_vectors(d, np.full(len(others), i), others, sp), axis=1)
+        np.testing.assert_allclose(g.distances[i], np.sort(full)[:6], rtol=1e-12)
+        np.testing.assert_allclose(np.linalg.norm(g.vectors[i], axis=1), g.distances[i])
+
+
+def test_descriptors_resample_each_section_as_resample_polyline(rng):
+    # describe_sections resamples all sections in one interpolation; same as one at a time
+    secs = []
+    for i in range(12):
+        pts = np.cumsum(rng.normal(size=(int(rng.randint(3, 40)), 3)), axis=0)
+        secs.append(Section(id=i, seed_vertex=i, origin=pts[0], normal=rng.normal(size=3),
+                            points=pts, normals=rng.normal(size=pts.shape), closed=bool(i % 2),
+                            gauss_fit_error=0.0))
+    d = describe_sections(secs, 50)
+    for i, sec in enumerate(secs):
+        np.testing.assert_allclose(d.resampled[i], resample_polyline(sec.points, 50, sec.closed),
+                                   atol=1e-9)
+    assert d.closed.tolist() == [bool(i % 2) for i in range(12)]
 
 
 def test_resample_equal_spacing():
