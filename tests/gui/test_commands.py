@@ -165,10 +165,14 @@ def save_widget(widget, name):
 
 
 def save_tree(name):
-    """Save the model tree (every item expanded) as ``name``; return the path."""
+    """Save the model tree (every item expanded) as ``name``; return the path.
+
+    The tree is FreeCAD's ``Gui::TreeWidget``: its top item is "Application" in FreeCAD 0.20,
+    the documents themselves in 1.0.
+    """
     trees = [t for t in FreeCADGui.getMainWindow().findChildren(QtGui.QTreeWidget)
              if t.isVisible() and t.topLevelItemCount()
-             and t.topLevelItem(0).text(0) == "Application"]
+             and t.metaObject().className() == "Gui::TreeWidget"]
     assert trees, "no model tree"
     trees[0].expandAll()
     return save_widget(trees[0], name)
