@@ -202,15 +202,22 @@ def merge_coaxial_sets(labels, desc, params=None, min_size: int = 5, max_angle_d
 
 
 def reject_incoherent_sets(labels, neighbors, normals, max_turn_deg: float = 20.0,
-                           min_links: int = 3) -> tuple[np.ndarray, list]:
+                           min_links: int = 3, translations=None) -> tuple[np.ndarray, list]:
     """Unassign sets whose sections do not follow one another like a sweep's.
 
-    Along a sweep, a section's nearest neighbours in its own set have nearly the same plane
-    normal (the trajectory turns slowly). A set gathered from sections that only resemble each
-    other (partial loops around a junction, cut in all directions) has neighbours whose normals
-    differ wildly. The median, over the set, of the angle to its in-set neighbours tells them
-    apart; sets above ``max_turn_deg`` are dissolved (the paper too drops sets of "sparse and
-    non-uniformly spaced PCS").
+    Along a sweep, the next section along it has nearly the same plane normal (the trajectory
+    turns slowly). A set gathered from sections that only resemble each other (partial loops
+    around a junction, cut in all directions) has neighbours whose normals differ wildly. For
+    every section we take its in-set k-NN neighbour nearest in space (smallest translation
+    term), the next section along a sweep, and the angle between their normals; sets whose
+    median angle is above ``max_turn_deg`` are dissolved (the paper too drops sets of "sparse
+    and non-uniformly spaced PCS"). Without ``translations`` every in-set link counts, which
+    on a tightly bent sweep seeded sparsely (a mug's handle: 8 degrees between consecutive
+    sections, links reaching 3 sections on) exceeds the bound although the sweep is smooth.
+
+    Parameters
+    ----------
+    translations : (N, K) float, optional, the translation term of each k-NN link
 
     Returns
     -------
@@ -225,6 +232,13 @@ def reject_incoherent_sets(labels, neighbors, normals, max_turn_deg: float = 20.
     same = (lab[:, None] == lab[nb]) & (lab[:, None] >= 0)
     cosang = np.abs(np.einsum("ij,ikj->ik", nrm, nrm[nb]))
     turn = np.degrees(np.arccos(np.clip(cosang, 0.0, 1.0)))
+    if translations is not None:
+        tr = np.where(same, np.asarray(translations, dtype=np.float64), np.inf)
+        nearest = np.argmin(tr, axis=1)
+        has = np.isfinite(tr[np.arange(len(lab)), nearest])
+        only = np.zeros_like(same)
+        only[np.flatnonzero(has), nearest[has]] = True
+        same = only
     rejected = []
     for c in range(int(lab.max()) + 1):
         rows = lab == c

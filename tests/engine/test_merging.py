@@ -60,6 +60,22 @@ def test_incoherent_set_is_rejected():
     assert merging.reject_incoherent_sets(lab, nb, good)[0].max() == 0
     out, rej = merging.reject_incoherent_sets(lab, nb, bad)
     assert out.max() == -1 and rej and rej[0]["median_turn_deg"] > 20
+    # judged by the spatially next section, random normals are still rejected
+    nb6, vec6 = _chain_graph(12, k=6)
+    out, rej = merging.reject_incoherent_sets(lab, nb6, bad, translations=vec6[:, :, 0])
+    assert out.max() == -1 and rej
+
+
+def test_sparsely_seeded_bend_is_coherent():
+    # a sweep bending 12 degrees from one section to the next (a mug's handle seeded sparsely):
+    # links three sections on turn by 36 degrees, but the next section continues it
+    nb, vec = _chain_graph(12, k=6)
+    a = np.radians(12.0) * np.arange(12)
+    nrm = np.column_stack([np.cos(a), np.sin(a), np.zeros(12)])
+    lab = np.zeros(12, dtype=np.int64)
+    assert merging.reject_incoherent_sets(lab, nb, nrm)[0].max() == -1  # all links: rejected
+    out, rej = merging.reject_incoherent_sets(lab, nb, nrm, translations=vec[:, :, 0])
+    assert out.max() == 0 and not rej
 
 
 def _circle(i, c, normal, r=5.0, n=60):
