@@ -282,3 +282,29 @@ def deviation_colors(distances, vmax: float | None = None) -> np.ndarray:
     rgb = stops[i] * (1 - w) + stops[i + 1] * w
     rgb[~finite] = 0.6
     return rgb
+
+
+def make_deviation_mesh(doc, mesh_obj, dev, name: str = "PcsDeviation"):
+    """Create a copy of ``mesh_obj`` coloured per vertex by the deviation ``dev``.
+
+    The copy has properties ``VertexColors`` (drawn when its view's ``Coloring`` is on),
+    ``Distances`` (per point, -1 where not measured) and ``DeviationRMS/Max/Mean``.
+    """
+    distances = dev.per_point()
+    colors = deviation_colors(distances)
+    obj = doc.addObject("Mesh::Feature", name)
+    obj.Label = name
+    obj.Mesh = mesh_obj.Mesh.copy()
+    group = "Deviation"
+    obj.addProperty("App::PropertyColorList", "VertexColors", group,
+                    "Colour per mesh point: blue (0) through green and yellow to red (max)")
+    obj.addProperty("App::PropertyFloatList", "Distances", group,
+                    "Distance of each mesh point to the built part; -1: not measured")
+    for prop, tip in (("DeviationRMS", "Root mean square distance to the part"),
+                      ("DeviationMax", "Largest distance to the part"),
+                      ("DeviationMean", "Mean distance to the part")):
+        obj.addProperty("App::PropertyFloat", prop, group, tip)
+    obj.VertexColors = [tuple(float(c) for c in rgb) for rgb in colors]
+    obj.Distances = [float(d) if d == d else -1.0 for d in distances]
+    obj.DeviationRMS, obj.DeviationMax, obj.DeviationMean = dev.rms, dev.max, dev.mean
+    return obj

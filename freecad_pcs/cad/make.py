@@ -9,6 +9,10 @@
 None of these opens an undo transaction: the caller (a GUI command, a script) wraps the user's
 action in :func:`freecad_pcs.cad.transaction.transaction`. None recomputes the whole document
 either; the objects they create are recomputed (drawn) before they return.
+
+Every object they create is handed to the functions registered with :func:`add_view_hook`: the
+workbench registers one that gives the object its view provider, so objects made from a script
+or the Python console look like those the commands make (this module never imports the GUI).
 """
 
 from __future__ import annotations
@@ -24,9 +28,30 @@ from freecad_pcs.cad.objects import PcsAnalysis, PcsSet
 #: Label of the group the sets of an analysis are put in.
 SETS_GROUP_LABEL = "PcsSets"
 
+_VIEW_HOOKS: list = []
+
+
+def add_view_hook(hook) -> None:
+    """Call ``hook(obj)`` for every PcsAnalysis and PcsSet created from now on (once each)."""
+    if hook not in _VIEW_HOOKS:
+        _VIEW_HOOKS.append(hook)
+
+
+def remove_view_hook(hook) -> None:
+    if hook in _VIEW_HOOKS:
+        _VIEW_HOOKS.remove(hook)
+
+
+def _created(obj) -> None:
+    for hook in list(_VIEW_HOOKS):
+        try:
+            hook(obj)
+        except Exception as exc:  # noqa: BLE001 - a view must never undo a created object
+            FreeCAD.Console.PrintWarning(f"{obj.Label}: view hook failed: {exc}\n")
+
 
 def make_analysis(doc, mesh_obj, params: dict | None = None, result=None, name="PcsAnalysis",
-                  progress=None, cancel=None):
+                  progress=None, cancel=None, model=None):
     """Create a ``PcsAnalysis`` of ``mesh_obj`` and give it a result.
 
     Parameters
@@ -44,6 +69,9 @@ def make_analysis(doc, mesh_obj, params: dict | None = None, result=None, name="
         the engine does not run. Without it :func:`freecad_pcs.engine.pipeline.analyze_mesh`
         runs now.
     progress, cancel : callables passed to the engine (see ``objects.run_engine``)
+    model : MeshModel, optional
+        The engine's working mesh that came with ``result`` (``analyze_mesh`` returns both):
+        kept for this session so plots and alternatives need not prepare the mesh again.
 
     Returns
     -------
@@ -70,10 +98,13 @@ def make_analysis(doc, mesh_obj, params: dict | None = None, result=None, name="
             objects.run_engine(obj, progress=progress, cancel=cancel)
         else:
             objects.store_result(obj, result)
+            if model is not None:
+                objects.remember_model(obj, model, obj.InputHash or None)
         obj.purgeTouched()
     except BaseException:
         doc.removeObject(obj.Name)
         raise
+    _created(obj)
     return obj
 
 
@@ -105,6 +136,7 @@ def make_set(doc, set_data: dict, analysis=None, group=None, name: str | None = 
         group.addObject(obj)
     obj.recompute()
     objects.apply_color(obj)
+    _created(obj)
     return obj
 
 

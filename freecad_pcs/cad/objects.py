@@ -289,13 +289,24 @@ def run_engine(obj, progress=None, cancel=None):
     result, model = analyze_mesh(arrays, analysis_params(obj), progress=progress, cancel=cancel,
                                  path=getattr(obj.Mesh, "Label", ""))
     store_result(obj, result, key)
-    _MODELS[_model_key(obj)] = (key, model)
-    while len(_MODELS) > _CACHE_SIZE:
-        _MODELS.pop(next(iter(_MODELS)))
+    remember_model(obj, model, key)
     return result, model
 
 
 _MODELS: dict = {}
+
+
+def remember_model(obj, model, key: str | None = None) -> None:
+    """Keep ``model`` (the engine's working mesh of ``obj``'s last run) for this session.
+
+    :func:`working_model` then returns it while the inputs (``key``, :func:`input_key`) are
+    unchanged, instead of preparing the mesh again.
+    """
+    if key is None:
+        key = input_key(obj)
+    _MODELS[_model_key(obj)] = (key, model)
+    while len(_MODELS) > _CACHE_SIZE:
+        _MODELS.pop(next(iter(_MODELS)))
 
 
 def _model_key(obj):
@@ -320,7 +331,7 @@ def working_model(obj):
         return hit[1]
     model = meshprep.prepare_arrays(*arrays, path=obj.Mesh.Label,
                                     max_edge=analysis_params(obj).max_edge)
-    _MODELS[_model_key(obj)] = (key, model)
+    remember_model(obj, model, key)
     return model
 
 

@@ -15,6 +15,10 @@ Aborting needs the document's undo mode: when ``doc.UndoMode`` is 0 (the default
 stack again, as undo mode 0 has none). Inside a transaction that is already open (a GUI
 command's own, ``doc.HasPendingTransaction``) no new one is opened: the block joins the outer
 one and leaves commit or abort to its owner.
+
+A block that changed nothing leaves no Undo step behind: FreeCAD keeps a transaction name
+opened by ``doc.openTransaction`` pending in the application until something changes, and would
+file the next unrelated change under it, so the block's own pending name is closed.
 """
 
 from __future__ import annotations
@@ -36,9 +40,21 @@ def transaction(doc, name: str):
         yield doc
     except BaseException:
         doc.abortTransaction()
+        close_pending_transaction(doc, name)
         if not undo_mode:
             doc.UndoMode = undo_mode
         raise
     doc.commitTransaction()
+    close_pending_transaction(doc, name)
     if not undo_mode:
         doc.UndoMode = undo_mode
+
+
+def close_pending_transaction(doc, name: str) -> None:
+    """Close the application's active transaction ``name`` if ``doc`` recorded nothing in it."""
+    import FreeCAD
+
+    get = getattr(FreeCAD, "getActiveTransaction", None)
+    active = get() if get is not None else None
+    if active and active[0] == name and not getattr(doc, "HasPendingTransaction", False):
+        FreeCAD.closeActiveTransaction(False, active[1])

@@ -88,41 +88,13 @@ def _previous_deviation(doc):
     return [o for o in doc.Objects if "DeviationRMS" in o.PropertiesList]
 
 
-def make_deviation_mesh(doc, mesh_obj, dev, name: str = "PcsDeviation"):
-    """Create a copy of ``mesh_obj`` coloured per vertex by the deviation ``dev``.
-
-    The copy has properties ``VertexColors`` (drawn when its view's ``Coloring`` is on),
-    ``Distances`` (per point, -1 where not measured) and ``DeviationRMS/Max/Mean``.
-    """
-    from freecad_pcs.cad.deviation import deviation_colors
-
-    distances = dev.per_point()
-    colors = deviation_colors(distances)
-    obj = doc.addObject("Mesh::Feature", name)
-    obj.Label = name
-    obj.Mesh = mesh_obj.Mesh.copy()
-    group = "Deviation"
-    obj.addProperty("App::PropertyColorList", "VertexColors", group,
-                    "Colour per mesh point: blue (0) through green and yellow to red (max)")
-    obj.addProperty("App::PropertyFloatList", "Distances", group,
-                    "Distance of each mesh point to the built part; -1: not measured")
-    for prop, tip in (("DeviationRMS", "Root mean square distance to the part"),
-                      ("DeviationMax", "Largest distance to the part"),
-                      ("DeviationMean", "Mean distance to the part")):
-        obj.addProperty("App::PropertyFloat", prop, group, tip)
-    obj.VertexColors = [tuple(float(c) for c in rgb) for rgb in colors]
-    obj.Distances = [float(d) if d == d else -1.0 for d in distances]
-    obj.DeviationRMS, obj.DeviationMax, obj.DeviationMean = dev.rms, dev.max, dev.mean
-    return obj
-
-
 def deviation(doc=None, analysis=None):
     """Measure the mesh's distance to the built part; show it coloured; return ``(obj, dev)``.
 
     One undo step: the coloured mesh copy ``PcsDeviation`` (a previous one is replaced), the
     part and the mesh hidden. RMS and maximum go to the report view. Returns None on failure.
     """
-    from freecad_pcs.cad.deviation import mesh_deviation
+    from freecad_pcs.cad.deviation import make_deviation_mesh, mesh_deviation
 
     doc = doc or common.active_document()
     shape = common.built_shape(doc) if doc is not None else None
@@ -362,7 +334,10 @@ COMMANDS = ["PCS_Analyze", "PCS_ChooseSets", "PCS_BuildFeatures", "PCS_Deviation
 try:
     from freecad_pcs.gui import viewproviders as _viewproviders
 
+    from freecad_pcs.cad import make as _make
+
     _viewproviders.install_restore_observer()
+    _make.add_view_hook(_viewproviders.attach)  # every PCS object made, by command or script
     for _doc in FreeCAD.listDocuments().values():  # files opened before the workbench loaded
         _viewproviders.attach_all(_doc)
 except Exception as _exc:  # noqa: BLE001 - never break the workbench's start-up

@@ -89,28 +89,19 @@ def wait_cursor():
 # -- undo -----------------------------------------------------------------------------------
 
 
-@contextlib.contextmanager
 def undo_step(doc, name: str):
-    """One undo transaction ``name`` around the block (see ``cad.transaction.transaction``).
-
-    Also closes the application's active transaction when the block changed nothing: FreeCAD
-    keeps a transaction name opened by ``doc.openTransaction`` pending until something
-    changes, and would otherwise file the next unrelated change under it.
-    """
+    """One undo transaction ``name`` around the block: ``cad.transaction.transaction`` (which
+    also closes the application's pending name when the block changed nothing)."""
     from freecad_pcs.cad.transaction import transaction
 
-    try:
-        with transaction(doc, name):
-            yield doc
-    finally:
-        close_pending_transaction(doc, name)
+    return transaction(doc, name)
 
 
 def close_pending_transaction(doc, name: str) -> None:
     """Close the application's active transaction ``name`` if ``doc`` recorded nothing in it."""
-    active = FreeCAD.getActiveTransaction() if hasattr(FreeCAD, "getActiveTransaction") else None
-    if active and active[0] == name and not getattr(doc, "HasPendingTransaction", False):
-        FreeCAD.closeActiveTransaction(False, active[1])
+    from freecad_pcs.cad.transaction import close_pending_transaction as close
+
+    close(doc, name)
 
 
 # -- documents and selection ----------------------------------------------------------------

@@ -271,13 +271,13 @@ class AnalyzePanel:
     def _compute(self, arrays, engine_params, label):
         from freecad_pcs.engine.pipeline import analyze_mesh
 
-        result, _model = analyze_mesh(arrays, engine_params, progress=self._progress,
-                                      cancel=self._cancel.is_set, path=label)
+        result, model = analyze_mesh(arrays, engine_params, progress=self._progress,
+                                     cancel=self._cancel.is_set, path=label)
         if self._cancel.is_set():
             from freecad_pcs.engine.types import Cancelled
 
             raise Cancelled("cancelled")
-        return result
+        return result, model
 
     def _progress(self, stage, fraction, message):
         """The engine's progress callback: any thread; only puts on the queue."""
@@ -348,18 +348,17 @@ class AnalyzePanel:
     def _commit(self, result):
         """Create the analysis and its sets in one undo step; return the analysis."""
         from freecad_pcs.cad.make import make_analysis, make_sets
-        from freecad_pcs.gui import viewproviders
 
         mesh_obj = self._mesh()
         if mesh_obj is None:
             raise ValueError(f"the mesh {self.mesh_label!r} was removed during the analysis")
         doc = mesh_obj.Document
+        result, model = result
         with common.undo_step(doc, UNDO_NAME):
-            analysis = make_analysis(doc, mesh_obj, self._params, result=result)
+            # view providers come from the workbench's make hook (viewproviders.attach)
+            analysis = make_analysis(doc, mesh_obj, self._params, result=result, model=model)
             sets = make_sets(doc, analysis)
             doc.recompute()
-        for obj in [analysis, *sets]:
-            viewproviders.attach(obj)
         show_sets(doc, mesh_obj)
         took = time.perf_counter() - self._started
         summary = getattr(result, "summary", {}) or {}

@@ -260,7 +260,6 @@ class ChooseSetsPanel:
 
     def _on_combo(self, position):
         from freecad_pcs.cad.make import apply_alternative
-        from freecad_pcs.gui import viewproviders
 
         index = self.combo.itemData(position)
         if index is None or int(index) == int(self.analysis.Alternative):
@@ -269,9 +268,7 @@ class ChooseSetsPanel:
         try:
             with common.wait_cursor():
                 FreeCADGui.Selection.clearSelection()
-                sets = apply_alternative(self.analysis, int(index))
-                for obj in sets:
-                    viewproviders.attach(obj)
+                sets = apply_alternative(self.analysis, int(index))  # views: make's hook
                 self.doc.recompute()
         except Exception as exc:  # noqa: BLE001 - one line; the panel's changes are undone
             common.report_error(UNDO_NAME, f"clustering {index}: {exc}; the changes made in "

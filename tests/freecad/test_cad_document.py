@@ -307,6 +307,66 @@ class TestExportAndDeviation(DocumentTestCase):
         np.testing.assert_allclose(dev.per_point()[inner], 1.0, atol=0.02)
         colors = deviation.deviation_colors(dev.per_point())
         self.assertEqual(colors.shape, (n, 3))
+        # the coloured copy the Deviation command shows, made without the GUI
+        obj = deviation.make_deviation_mesh(self.doc, mesh_obj, dev)
+        self.assertEqual(obj.Mesh.CountPoints, mesh_obj.Mesh.CountPoints)
+        self.assertEqual(len(obj.VertexColors), obj.Mesh.CountPoints)
+        self.assertEqual(len(obj.Distances), obj.Mesh.CountPoints)
+        self.assertAlmostEqual(obj.DeviationRMS, dev.rms)
+        self.assertAlmostEqual(obj.DeviationMax, dev.max)
+        far = int(np.argmax(dev.per_point()))
+        self.assertAlmostEqual(obj.Distances[far], dev.max, places=6)
+        red = obj.VertexColors[far]  # the farthest point is the colour scale's red
+        self.assertGreater(red[0], 0.85)
+        self.assertLess(max(red[1], red[2]), 0.15)
+
+
+class TestMakeHooksAndTransactions(DocumentTestCase):
+    def test_view_hook_sees_every_created_object(self):
+        seen = []
+        make.add_view_hook(seen.append)
+        try:
+            mesh_obj, _ = sample_mesh_feature(self.doc)
+            analysis = make.make_analysis(self.doc, mesh_obj, {}, result=EngineResult.get())
+            sets = make.make_sets(self.doc, analysis)
+        finally:
+            make.remove_view_hook(seen.append)
+        self.assertEqual([o.Name for o in seen], [o.Name for o in [analysis, *sets]])
+        make.make_set(self.doc, {"id": 9, "kind": "extrusion", "params": {}})
+        self.assertEqual(len(seen), 1 + len(sets))  # removed: not called any more
+
+    def test_failing_view_hook_does_not_undo_the_object(self):
+        def broken(obj):
+            raise RuntimeError("no view")
+        make.add_view_hook(broken)
+        try:
+            s = make.make_set(self.doc, {"id": 1, "kind": "extrusion", "params": {}})
+        finally:
+            make.remove_view_hook(broken)
+        self.assertIn(s.Name, [o.Name for o in self.doc.Objects])
+
+    def test_model_given_with_result_is_kept(self):
+        mesh_obj, _ = sample_mesh_feature(self.doc)
+        marker = object()
+        analysis = make.make_analysis(self.doc, mesh_obj, {}, result=EngineResult.get(),
+                                      model=marker)
+        self.assertIs(objects.working_model(analysis), marker)
+        analysis.Seeds = analysis.Seeds + 1  # other inputs: the kept model no longer applies
+        self.assertIsNot(objects.working_model(analysis), marker)
+
+    def test_empty_transaction_leaves_no_pending_name(self):
+        from freecad_pcs.cad.transaction import transaction
+
+        if not hasattr(FreeCAD, "getActiveTransaction"):
+            self.fail("FreeCAD.getActiveTransaction missing: the close cannot work")
+        self.doc.UndoMode = 1
+        with transaction(self.doc, "Nothing"):
+            pass
+        active = FreeCAD.getActiveTransaction()
+        self.assertFalse(active and active[0] == "Nothing", active)
+        with transaction(self.doc, "Box"):
+            self.doc.addObject("Part::Box", "Box")
+        self.assertEqual(self.doc.UndoNames[:1], ["Box"])
 
     def test_deviation_speed_10k_points(self):
         out = build.build_features(self.doc, stepped_shaft_sets(hole=True), fuse=True)

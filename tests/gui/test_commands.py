@@ -772,10 +772,18 @@ class TestViewProvidersSaveReopen(GuiDocumentTestCase):
         mesh_obj = add_sample_mesh(self.doc)
         analysis, sets = analysis_with_sets(self.doc, mesh_obj)
         sets[-1].Enabled = not sets[-1].Enabled
+        # a set made from a script gets its view provider through make's hook
+        scripted = make.make_set(self.doc, {"id": 98, "kind": "unknown", "params": {}},
+                                 analysis=analysis)
+        self.assertTrue(viewproviders.has_view_provider(scripted))
         # one set saved without its view provider (as freecadcmd would): adopted on reopen
-        bare = make.make_set(self.doc, {"id": 99, "kind": "unknown", "params": {},
-                                        "section_ids": list(sets[0].SectionIds[:3]),
-                                        "color": "#ff00ff"}, analysis=analysis)
+        make.remove_view_hook(viewproviders.attach)
+        try:
+            bare = make.make_set(self.doc, {"id": 99, "kind": "unknown", "params": {},
+                                            "section_ids": list(sets[0].SectionIds[:3]),
+                                            "color": "#ff00ff"}, analysis=analysis)
+        finally:
+            make.add_view_hook(viewproviders.attach)
         self.doc.recompute()
         self.assertFalse(viewproviders.has_view_provider(bare))
         folder = tempfile.mkdtemp(prefix="pcs-gui-save-")
