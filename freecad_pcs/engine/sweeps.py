@@ -152,6 +152,10 @@ MIN_PROFILES = 3
 SURFACE_TOL = 0.03
 #: ... or this multiple of the profile scatter between sections, whichever is larger.
 SURFACE_NOISE = 4.0
+#: Loft ends: faces a cap profile crosses make at most this sine of angle with its plane
+#: (a cap face is parallel to it).
+SIDE_FACE_SIN = math.sin(math.radians(30.0))
+
 #: Revolve extent: angular bin (degrees).
 ANGLE_BIN_DEG = 0.5
 #: Material: |mean cosine| needed for "added" / "removed".
@@ -232,6 +236,8 @@ def describe_set(sections: list[Section], model=None) -> dict:
     geo.measure_profiles()
     kind, why = geo.classify()
     params = geo.kind_params(kind, model)
+    if kind == "loft" and model is not None and geo.straight:
+        params = _loft_to_caps(geo, sections, model, params)
     params["evidence"] = geo.evidence
     geo.evidence["reason"] = why
     material, score = geo.material()
@@ -240,6 +246,109 @@ def describe_set(sections: list[Section], model=None) -> dict:
             "order": [int(geo.ids[i]) for i in geo.order],
             "trajectory": geo.trajectory_block(kind),
             "_region": geo.region()}
+
+
+def _loft_to_caps(geo, sections, model, params) -> dict:
+    """Loft parameters reaching the mesh's ends: profiles added where the surface stops.
+
+    Seeds rarely fall on the last millimetres of a loft, so its outermost sections stop short
+    of the caps (the airfoil's volume was 7% short). Planes across the axis are pushed from
+    each outermost full section outwards while the mesh still gives a like chain there (closed
+    as that section is, 0.5-2 times its length, centred on the axis, crossing only faces of
+    the loft's side); the last one is a cap profile. With both added the set is measured
+    again and lofted through them.
+    """
+    found = _loft_cap_sections(geo, model)
+    caps = [c for c, _ in found]
+    if not caps:
+        geo.evidence["extent"] = {"source": "sections"}
+        return params
+    ext = _SetGeometry(list(sections) + caps)
+    if len(ext.inliers) < MIN_SECTIONS:
+        return params
+    ext.order_and_path()
+    added = {int(ext.ids[i]) for i in ext.inliers if ext.ids[i] < 0}
+    if not ext.straight or len(added) != len(caps):
+        geo.evidence["extent"] = {"source": "sections", "caps_rejected": len(caps) - len(added)}
+        return params
+    ext.fit_paths()
+    ext.measure_profiles()
+    out = ext.kind_params("loft", model)
+    geo.evidence["extent"] = {"source": "mesh", "cap_offsets": [off for _, off in found]}
+    return out
+
+
+def _loft_cap_sections(geo, model, max_steps: int = 64, bisections: int = 12) -> list:
+    """(Section, offset beyond the end section) at each end of a straight loft's surface that
+    reaches further than its sections (see :func:`_loft_to_caps`)."""
+    from freecad_pcs.engine.sections import SlicingIndex, slice_chain
+
+    index = SlicingIndex(model)
+    steps = geo.steps[geo.steps > 1e-9 * max(geo.diag, 1e-300)]
+    h = 0.5 * max(float(np.median(steps)) if len(steps) else 0.0, 0.05 * geo.size_med)
+    if not h > 0:
+        return []
+    out = []
+    full = [i for i in geo.order if geo.full[i] and geo.sections[i].closed]
+    ends = (full[0], full[-1]) if full else (geo.order[0], geo.order[-1])
+    for end, sgn in ((ends[0], -1.0), (ends[1], 1.0)):
+        sec = geo.sections[end]
+        # planes across the loft's axis (an end section may lean a few degrees: its plane
+        # would touch a cap across the axis with one edge, and stop short by the lean)
+        d = sgn * geo.e
+        n = d
+        pts0 = np.asarray(sec.points, dtype=np.float64)
+        c0, length0 = geo.C[end], float(sec.length)
+
+        def like(delta):
+            res = slice_chain(index, pts0[0] + delta * d, n)
+            if res is None:
+                return None
+            pts, nrm, edges, _start, closed = res
+            if bool(closed) != bool(sec.closed) or len(pts) < 3:
+                return None
+            # every face the chain crosses is on the loft's side (normal across the plane),
+            # none on a cap (normal along it): the face between consecutive crossed edges
+            ef = model.edge_faces[edges]
+            nxt = np.roll(ef, -1, axis=0) if closed else ef[1:]
+            cur = ef if closed else ef[:-1]
+            shared = np.where((cur[:, :1] == nxt).any(axis=1), cur[:, 0], cur[:, 1])
+            if np.abs(model.face_normals[shared] @ n).max() > SIDE_FACE_SIN:
+                return None
+            seg = np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()
+            if closed:
+                seg += float(np.linalg.norm(pts[0] - pts[-1]))
+            if not 0.5 * length0 <= seg <= 2.0 * length0:
+                return None
+            centre = polyline_centroid(pts, bool(closed))
+            off = centre - (c0 + delta * (d @ n) * n)
+            if np.linalg.norm(off - (off @ n) * n) > 0.5 * max(geo.size[end], 1e-300):
+                return None
+            return pts, nrm, bool(closed)
+
+        lo, hi, best = 0.0, None, None
+        for k in range(1, max_steps + 1):
+            r = like(k * h)
+            if r is None:
+                hi = k * h
+                break
+            lo, best = k * h, r
+        if hi is None:
+            continue  # no end found within reach: leave this end as it is
+        for _ in range(bisections):
+            mid = 0.5 * (lo + hi)
+            r = like(mid)
+            if r is None:
+                hi = mid
+            else:
+                lo, best = mid, r
+        if best is None:
+            continue  # the end section is already at the cap
+        pts, nrm, closed = best
+        out.append((Section(id=-1 - len(out), seed_vertex=-1, origin=pts0[0] + lo * d,
+                            normal=n.copy(), points=pts, normals=nrm, closed=closed,
+                            gauss_fit_error=0.0), float(lo)))
+    return out
 
 
 def _unknown_description(sections, why: str, geo=None) -> dict:

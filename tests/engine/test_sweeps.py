@@ -197,6 +197,13 @@ def test_lofts(name):
     axis = np.asarray(s.components[0].params["axis"])
     ends = [np.dot(q["plane"]["origin"], axis) for q in profs]
     assert np.all(np.diff(ends) > 0) or np.all(np.diff(ends) < 0)
+    # the loft reaches the caps: its end profiles lie at the mesh's extent along the axis
+    # (within 1% of it), although no seed fell that far out
+    h = np.asarray(s.mesh.vertices) @ axis
+    length = float(h.max() - h.min())
+    assert abs(min(ends) - h.min()) < 0.01 * length and abs(max(ends) - h.max()) < 0.01 * length
+    assert st["params"]["evidence"]["extent"]["source"] == "mesh"
+    assert all(0 < off < 0.2 * length for off in st["params"]["evidence"]["extent"]["cap_offsets"])
 
 
 def test_cone_loft_profiles_are_circles_with_iso_parameters_lined_up():

@@ -7,6 +7,8 @@ import math
 import os
 import tempfile
 
+import numpy as np
+
 import FreeCAD
 from pcs_testing import DocumentTestCase
 from test_cad_document import sample_mesh_feature
@@ -60,13 +62,15 @@ class TestPartsEndToEnd(DocumentTestCase):
     def test_tee(self):
         self.check_part("tee", 0.03)
 
-    def test_airfoil_is_a_loft_solid(self):
-        # the loft ends at the outermost sections (it is not extended to the caps): the
-        # volume is 5-10% short, so only validity and the loft are checked here
-        _, _, _, built = self.check_part("airfoil", None)
+    def test_airfoil_is_a_loft_reaching_its_caps(self):
+        # the loft is extended to the mesh's caps (sweeps._loft_to_caps); before, it ended at
+        # the outermost sections and was about 7% short
+        sample, _, _, built = self.check_part("airfoil", 0.03)
         kinds = {e["feature"].TypeId for e in features(built).values()}
         self.assertIn("Part::Loft", kinds)
-        self.assertGreater(built["fused"].Shape.Volume, 0.85 * 9159.05)
+        z = [v.Point.z for v in built["fused"].Shape.Vertexes]
+        span = np.ptp(np.asarray(sample.mesh.vertices)[:, 2])
+        self.assertAlmostEqual(max(z) - min(z), span, delta=0.02 * span)
 
 
 class TestRedesignAndReopen(DocumentTestCase):
