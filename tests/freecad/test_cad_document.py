@@ -104,7 +104,8 @@ class TestAnalysis(DocumentTestCase):
         self.assertLess(np.median(np.abs(radius - 10.0)), 0.1)
         # whatever kinds the engine gives, building them is safe
         out = build.build_features(self.doc, sets, fuse=True)
-        self.assertEqual(set(out) - {"fused"}, {s.SetId for s in sets})
+        # every enabled set has an entry (built, failed or skipped); disabled ones none
+        self.assertEqual(set(out) - {"fused"}, {s.SetId for s in sets if s.Enabled})
         if sets[0].Kind == "extrusion":  # the cylinder, rebuilt as a dimensioned extrusion
             feature = out[sets[0].SetId]["feature"]
             self.assertEqual(feature.TypeId, "Part::Extrusion")
