@@ -12,12 +12,17 @@ from __future__ import annotations
 import numpy as np
 
 
-def neighbourhood_frequency(neighbors) -> np.ndarray:
+def neighbourhood_frequency(neighbors, copies=None) -> np.ndarray:
     """How often each section appears in the other sections' neighbour lists.
 
     Parameters
     ----------
     neighbors : (N, K) int
+    copies : (N,) int, optional
+        How many coinciding sections each row stands for (the pipeline groups copies of one
+        section found from several seeds and keeps one). Counted as if the copies were there:
+        a listing by a row of m copies counts m, and a section's own m - 1 copies list it.
+        Without it every row is one section.
     Returns
     -------
     (N,) int
@@ -26,18 +31,25 @@ def neighbourhood_frequency(neighbors) -> np.ndarray:
     if nb.ndim != 2:
         raise ValueError(f"neighbors must be (N, K), got shape {nb.shape}")
     N = nb.shape[0]
-    not_self = nb != np.arange(N)[:, None]
-    return np.bincount(nb[not_self & (nb >= 0)].ravel(), minlength=N)
+    not_self = (nb != np.arange(N)[:, None]) & (nb >= 0)
+    if copies is None:
+        return np.bincount(nb[not_self].ravel(), minlength=N)
+    m = np.asarray(copies, dtype=np.int64)
+    if m.shape != (N,) or (m < 1).any():
+        raise ValueError(f"copies must be (N,) positive counts, got shape {m.shape}")
+    w = np.broadcast_to(m[:, None], nb.shape)[not_self]
+    return np.bincount(nb[not_self].ravel(), weights=w, minlength=N).astype(np.int64) + m - 1
 
 
-def find_outliers(neighbors, threshold: float) -> np.ndarray:
+def find_outliers(neighbors, threshold: float, copies=None) -> np.ndarray:
     """Boolean mask of outliers: frequency below ``threshold``.
 
     Parameters
     ----------
     neighbors : (N, K) int
     threshold : float, e.g. 0.6 * K (the paper uses about 6 for K = 10)
+    copies : (N,) int, optional, see :func:`neighbourhood_frequency`
     """
     if threshold < 0:
         raise ValueError(f"threshold must be >= 0, got {threshold}")
-    return neighbourhood_frequency(neighbors) < threshold
+    return neighbourhood_frequency(neighbors, copies) < threshold

@@ -177,7 +177,8 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
     clock.start("outliers")
     from freecad_pcs.engine.outliers import find_outliers
 
-    r_out = find_outliers(graph.neighbors, params.resolved_threshold())
+    copies = np.bincount(rep, minlength=n)[reps]  # sections each representative stands for
+    r_out = find_outliers(graph.neighbors, params.resolved_threshold(), copies)
     keep = np.flatnonzero(~r_out)
     if len(keep) < max(params.dim + 2, 4):  # too few left: keep everything rather than nothing
         r_out[:] = False
