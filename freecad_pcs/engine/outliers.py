@@ -21,8 +21,9 @@ def neighbourhood_frequency(neighbors, copies=None) -> np.ndarray:
     copies : (N,) int, optional
         How many coinciding sections each row stands for (the pipeline groups copies of one
         section found from several seeds and keeps one). Counted as if the copies were there:
-        a listing by a row of m copies counts m, and a section's own m - 1 copies list it.
-        Without it every row is one section.
+        a section's own m - 1 copies list it (they are its nearest), and each of the m copies
+        of a row lists that row's first K - (m - 1) neighbours (the rest of its K slots are
+        taken by its own copies). Without it every row is one section.
     Returns
     -------
     (N,) int
@@ -37,8 +38,11 @@ def neighbourhood_frequency(neighbors, copies=None) -> np.ndarray:
     m = np.asarray(copies, dtype=np.int64)
     if m.shape != (N,) or (m < 1).any():
         raise ValueError(f"copies must be (N,) positive counts, got shape {m.shape}")
-    w = np.broadcast_to(m[:, None], nb.shape)[not_self]
-    return np.bincount(nb[not_self].ravel(), weights=w, minlength=N).astype(np.int64) + m - 1
+    K = nb.shape[1]
+    slot = np.cumsum(not_self, axis=1)  # 1-based rank among the row's real neighbours
+    listed = not_self & (slot <= np.maximum(K - (m[:, None] - 1), 0))
+    w = np.broadcast_to(m[:, None], nb.shape)[listed]
+    return np.bincount(nb[listed].ravel(), weights=w, minlength=N).astype(np.int64) + m - 1
 
 
 def find_outliers(neighbors, threshold: float, copies=None) -> np.ndarray:

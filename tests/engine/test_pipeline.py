@@ -215,6 +215,52 @@ def test_planted_random_sections_are_outliers(rng):
     assert f.sum() == g.neighbors.size
 
 
+def test_frequency_counts_the_copies_a_representative_stands_for():
+    nb = np.array([[1, 2], [0, 2], [0, 1], [0, 1]])
+    np.testing.assert_array_equal(neighbourhood_frequency(nb), [3, 3, 2, 0])
+    # row 0 stands for 3 coinciding sections, row 3 for 2 (K = 2): 0's copies list it twice,
+    # and a listing by a row counts as many sections as it stands for, but only in the
+    # K - (m - 1) slots its own copies leave free (row 0: none, row 3: its first)
+    np.testing.assert_array_equal(neighbourhood_frequency(nb, [3, 1, 1, 2]),
+                                  [1 + 1 + 2 + 2, 0 + 1 + 0 + 0, 0 + 1 + 0, 0 + 1])
+    with pytest.raises(ValueError, match="copies"):
+        neighbourhood_frequency(nb, [1, 1, 0, 1])
+
+
+def test_planted_sections_are_outliers_with_copies_grouped(rng):
+    # as the pipeline runs it: a short tube whose rings were each found by three seeds (the
+    # copies are grouped into one representative), plus planted random sections
+    from freecad_pcs.engine.similarity import duplicate_groups
+
+    secs = []
+    for i in range(100):  # a tube of 100 distinct rings: 300 sections
+        for _ in range(3):
+            secs.append(_section(len(secs), [0, 0, 0.5 * i], [0, 0, 1]))
+    stub = []
+    for i in range(4):  # a short stub elsewhere (the plate beside a boss): 4 rings, 12 seeds each
+        stub.append(len(secs))
+        for _ in range(12):
+            secs.append(_section(len(secs), [200.0, 0, 2.0 * i], [1, 0, 0], r=8.0))
+    planted = []
+    for _ in range(8):
+        planted.append(len(secs))
+        c = [rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(0, 50)]
+        secs.append(_section(len(secs), c, rng.normal(size=3), r=rng.uniform(1, 12)))
+    sp = SimilarityParams(k=10)
+    d = describe_sections(secs)
+    rep = duplicate_groups(d, sp, 0.05)
+    reps = np.unique(rep)
+    assert len(reps) == 100 + 4 + 8
+    copies = np.bincount(rep, minlength=len(secs))[reps]
+    g = similarity_graph([secs[i] for i in reps], sp)
+    out = dict(zip(reps.tolist(), find_outliers(g.neighbors, 4.0, copies)))
+    assert all(out[i] for i in planted)
+    assert not any(out[int(r)] for r in reps if r not in planted)
+    # without the copies counted, the stub (each ring listed by its 3 fellows) would go
+    plain = dict(zip(reps.tolist(), find_outliers(g.neighbors, 4.0)))
+    assert all(plain[i] for i in stub)
+
+
 def test_result_json_round_trip(analysed, tmp_path):
     _, res, _ = analysed("tee")
     path = tmp_path / "r.json"
