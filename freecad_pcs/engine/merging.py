@@ -126,7 +126,8 @@ def dissolve_small_sets(labels, min_size: int) -> np.ndarray:
 
 def merge_coaxial_sets(labels, desc, params=None, min_size: int = 5, max_angle_deg: float = 3.0,
                        max_offset: float = 0.15, max_scale: float = 0.15,
-                       max_shape: float = 0.5, straight_share: float = 60.0) -> np.ndarray:
+                       max_shape: float = 0.5, straight_share: float = 60.0,
+                       weights=None) -> np.ndarray:
     """Union straight sets that are pieces of one extrusion interrupted by another feature.
 
     A cylinder running through a cube gives two stubs on either side of it; they are not
@@ -136,7 +137,8 @@ def merge_coaxial_sets(labels, desc, params=None, min_size: int = 5, max_angle_d
     within ``max_offset`` section sizes of the axis), and their sections agree in size
     (``|log2|`` ratio below ``max_scale``), shape (normalised D below ``max_shape``) and
     material side. A set counts as straight when ``straight_share`` percent of its sections
-    lie within those bounds.
+    lie within those bounds; ``weights`` (how many sections each row stands for, when copies
+    were grouped) weigh that share and the medoid.
 
     Parameters
     ----------
@@ -150,27 +152,29 @@ def merge_coaxial_sets(labels, desc, params=None, min_size: int = 5, max_angle_d
     if lab.size == 0 or lab.max() < 1:
         return lab.copy()
     n_sets = int(lab.max()) + 1
+    wts = np.ones(len(lab)) if weights is None else np.asarray(weights, dtype=np.float64)
     info = {}
     for c in range(n_sets):
         idx = np.flatnonzero(lab == c)
         if len(idx) < min_size:
             continue
         nrm = desc.normals[idx]
+        w = wts[idx]
         # the axis is the medoid normal (the one most parallel to the others): a mean would
         # lean with the odd tilted section, and a set of few representatives has one
-        medoid = int(np.argmax(np.abs(nrm @ nrm.T).sum(axis=1)))
+        medoid = int(np.argmax(np.abs(nrm @ nrm.T) @ w))
         axis = nrm[medoid] / np.linalg.norm(nrm[medoid])
         # straight: most normals parallel and most centroids on the axis (sections at a
         # junction may lean: a percentile, not the maximum)
         ang = np.degrees(np.arccos(np.clip(np.abs(nrm @ axis), 0, 1)))
-        if np.percentile(ang, straight_share) > max_angle_deg:
+        if _weighted_percentile(ang, w, straight_share) > max_angle_deg:
             continue
         cen = desc.centroids[idx]
         mid = np.median(cen, axis=0)
         off = cen - mid
         radial = off - np.outer(off @ axis, axis)
         size = float(np.median(desc.size[idx]))
-        if (np.percentile(np.linalg.norm(radial, axis=1), straight_share)
+        if (_weighted_percentile(np.linalg.norm(radial, axis=1), w, straight_share)
                 > max_offset * max(size, 1e-300)):
             continue
         # the most central section represents the set's shape
@@ -199,6 +203,14 @@ def merge_coaxial_sets(labels, desc, params=None, min_size: int = 5, max_angle_d
     roots = np.array([find(x) for x in range(n_sets)])
     merged = np.where(lab >= 0, roots[np.maximum(lab, 0)], -1)
     return renumber(merged)
+
+
+def _weighted_percentile(values, weights, q: float) -> float:
+    """The smallest value with at least ``q`` percent of the weight at or below it."""
+    order = np.argsort(values, kind="stable")
+    cw = np.cumsum(np.asarray(weights, dtype=np.float64)[order])
+    k = int(np.searchsorted(cw, q / 100.0 * cw[-1] - 1e-12 * cw[-1]))
+    return float(np.asarray(values)[order][min(k, len(order) - 1)])
 
 
 def reject_incoherent_sets(labels, neighbors, normals, max_turn_deg: float = 20.0,

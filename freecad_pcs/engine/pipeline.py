@@ -227,7 +227,7 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
         lab = split_disconnected(lab, graph_in.neighbors, graph_in.vectors, tol=split_tol)
         lab = dissolve_small_sets(lab, 2)
         lab = merge_adjacent_sets(lab, graph_in.neighbors, graph_in.vectors, tol=params.merge_tol)
-        lab = merge_coaxial_sets(lab, desc_in, sp, min_size=2)
+        lab = merge_coaxial_sets(lab, desc_in, sp, min_size=2, weights=copies[keep])
         lab = split_by_material(lab, desc_in.material)
         lab, rej = reject_incoherent_sets(lab, graph_in.neighbors, desc_in.normals,
                                           params.max_turn_deg,

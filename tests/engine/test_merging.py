@@ -116,3 +116,23 @@ def test_coaxial_stubs_merge_despite_one_tilted_section():
     out = merging.merge_coaxial_sets(np.array(lab), describe_sections(secs), min_size=3)
     assert out[0] == out[4]  # the two stubs are one extrusion
     assert len({out[0], out[8], out[12]}) == 3  # the side cylinder and the bend stay apart
+
+
+def test_coaxial_share_is_weighed_by_the_copies_each_section_stands_for():
+    from freecad_pcs.engine.similarity import describe_sections
+
+    tilt = [1.0, 0.0, np.tan(np.radians(25.0))]
+    secs, lab = [], []
+    for k, x in enumerate([-40.0, -35.0, -30.0, -25.0]):  # half of the stub's rows tilted
+        secs.append(_circle(len(secs), [x, 0, 0], tilt if k % 2 else [1, 0, 0]))
+        lab.append(0)
+    for x in [25.0, 30.0, 35.0, 40.0]:
+        secs.append(_circle(len(secs), [x, 0, 0], [1, 0, 0]))
+        lab.append(1)
+    desc = describe_sections(secs)
+    plain = merging.merge_coaxial_sets(np.array(lab), desc, min_size=2)
+    assert plain[0] != plain[4]  # half tilted: not straight
+    # the straight rows stand for 6 sections each, the tilted ones for one: straight
+    w = np.array([6, 1, 6, 1, 1, 1, 1, 1])
+    weighed = merging.merge_coaxial_sets(np.array(lab), desc, min_size=2, weights=w)
+    assert weighed[0] == weighed[4]
