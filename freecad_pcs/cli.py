@@ -27,6 +27,16 @@ def _positive_int(text):
     return v
 
 
+def _percent(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0.0 <= v <= 100.0:
+        raise argparse.ArgumentTypeError(f"must be within 0..100: {v}")
+    return v
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # argparse would exit with status 2 anyway; keep it one line
         sys.stderr.write(f"{self.prog}: error: {message}\n")
@@ -56,6 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--outlier-threshold", type=float, default=None,
                    help="neighbourhood frequency threshold (default 0.4 * K)")
     a.add_argument("--random-seed", type=int, default=0)
+    a.add_argument("--min-set-percent", type=_percent, default=2.5,
+                   help="smallest set kept, in percent of all sections (2.5)")
     a.add_argument("--quiet", action="store_true", help="no summary line")
 
     r = sub.add_parser("reconstruct", help="analyse and build FreeCAD features (needs FreeCAD)")
@@ -106,11 +118,12 @@ def cmd_sections(args) -> int:
 
 
 def run_analysis(mesh, out, plot=None, seeds=500, neighbors=10, dim=5, outlier_threshold=None,
-                 random_seed=0, title=None):
+                 random_seed=0, title=None, min_set_percent=2.5):
     from freecad_pcs.engine.pipeline import AnalysisParams, analyze_mesh
 
     params = AnalysisParams(n_seeds=seeds, neighbors=neighbors, dim=dim,
-                            outlier_threshold=outlier_threshold, random_state=random_seed)
+                            outlier_threshold=outlier_threshold, random_state=random_seed,
+                            min_set_share=min_set_percent / 100.0)
     result, model = analyze_mesh(mesh, params)
     if out:
         result.to_json(out)
@@ -126,7 +139,8 @@ def cmd_analyze(args) -> int:
     _check_mesh_arg(args.mesh)
     _check_out(args.out)
     result, _ = run_analysis(args.mesh, args.out, args.plot, args.seeds, args.neighbors,
-                             args.dim, args.outlier_threshold, args.random_seed)
+                             args.dim, args.outlier_threshold, args.random_seed,
+                             min_set_percent=args.min_set_percent)
     if not args.quiet:
         s = result.summary
         kinds = {}

@@ -118,6 +118,9 @@ def is_set(obj) -> bool:
 
 _TR = "App::Property"
 
+#: Default of ``MinSetPercent`` (the engine's ``min_set_share`` 0.025).
+DEFAULT_MIN_SET_PERCENT = 2.5
+
 ANALYSIS_PROPERTIES = (
     PropertySpec("App::PropertyLink", "Mesh", "Input",
                  QT_TRANSLATE_NOOP(_TR, "The Mesh::Feature whose mesh is analysed")),
@@ -143,6 +146,11 @@ ANALYSIS_PROPERTIES = (
     PropertySpec("App::PropertyFloat", "MaxEdge", "Parameters",
                  QT_TRANSLATE_NOOP(_TR, "Split mesh edges longer than this before the "
                                         "analysis; 0: automatic"), 0.0),
+    PropertySpec("App::PropertyFloat", "MinSetPercent", "Parameters",
+                 QT_TRANSLATE_NOOP(_TR, "Smallest set kept, in percent of all sections "
+                                        "(smaller ones are fragments and stay unassigned); "
+                                        "lower it to see small features of a large part"),
+                 DEFAULT_MIN_SET_PERCENT),
     PropertySpec("App::PropertyString", "Status", "Result",
                  QT_TRANSLATE_NOOP(_TR, "Outcome of the last engine run"), "not run",
                  PROP_OUTPUT | PROP_READONLY),
@@ -177,11 +185,12 @@ PARAM_ALIASES = {
     "RandomSeed": "RandomSeed", "random_seed": "RandomSeed", "random_state": "RandomSeed",
     "RegionFaces": "RegionFaces", "region_faces": "RegionFaces", "roi_faces": "RegionFaces",
     "MaxEdge": "MaxEdge", "max_edge": "MaxEdge",
+    "MinSetPercent": "MinSetPercent", "min_set_percent": "MinSetPercent",
 }
 
 #: The properties that are engine inputs (their values enter :func:`input_key`).
 INPUT_PROPERTIES = ("Seeds", "Neighbors", "Dimension", "OutlierThreshold", "RandomSeed",
-                    "RegionFaces", "MaxEdge")
+                    "RegionFaces", "MaxEdge", "MinSetPercent")
 
 
 def normalise_params(params: dict | None) -> dict:
@@ -194,17 +203,20 @@ def normalise_params(params: dict | None) -> dict:
                              f"{sorted(set(PARAM_ALIASES))}")
         if value is None:
             value = [] if name == "RegionFaces" else 0.0 if name in (
-                "OutlierThreshold", "MaxEdge") else None
+                "OutlierThreshold", "MaxEdge") else DEFAULT_MIN_SET_PERCENT if (
+                name == "MinSetPercent") else None
             if value is None:
                 continue
         if name == "RegionFaces":
             value = [int(x) for x in value]
-        elif name in ("OutlierThreshold", "MaxEdge"):
+        elif name in ("OutlierThreshold", "MaxEdge", "MinSetPercent"):
             value = float(value)
         else:
             value = int(value)
         if name in ("Seeds", "Neighbors", "Dimension") and value < 1:
             raise ValueError(f"{name} must be >= 1, got {value}")
+        if name == "MinSetPercent" and not 0.0 <= value <= 100.0:
+            raise ValueError(f"MinSetPercent must be within 0..100, got {value}")
         out[name] = value
     return out
 
@@ -221,7 +233,11 @@ def mesh_arrays(mesh_obj) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _input_values(obj) -> dict:
-    return {name: getattr(obj, name) for name in INPUT_PROPERTIES}
+    values = {name: getattr(obj, name) for name in INPUT_PROPERTIES if hasattr(obj, name)}
+    # left out at its default: documents saved before the property existed keep their key
+    if values.get("MinSetPercent", DEFAULT_MIN_SET_PERCENT) == DEFAULT_MIN_SET_PERCENT:
+        values.pop("MinSetPercent", None)
+    return values
 
 
 def input_key(obj, arrays=None) -> str:
@@ -252,6 +268,7 @@ def analysis_params(obj):
         outlier_threshold=float(obj.OutlierThreshold) if obj.OutlierThreshold > 0 else None,
         max_edge=float(obj.MaxEdge) if obj.MaxEdge > 0 else None,
         roi_faces=list(obj.RegionFaces) or None,
+        min_set_share=float(getattr(obj, "MinSetPercent", DEFAULT_MIN_SET_PERCENT)) / 100.0,
     )
 
 

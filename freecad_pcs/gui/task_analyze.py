@@ -44,6 +44,9 @@ FIELDS = (
       "0: automatic (0.4 x K)")),
     ("random_seed", "Random seed", "RandomSeed", 0, 0, 2147483647,
      "Seed of the seed selection and the clustering: equal inputs give equal results"),
+    ("min_set_percent", "Smallest set %", "MinSetPercent", 2.5, 0.0, 100.0,
+     ("Smallest set kept, in percent of all sections; smaller ones stay unassigned. Lower it "
+      "to see small features of a large part")),
 )
 
 #: Poll interval of the progress queue, in milliseconds.
@@ -116,7 +119,8 @@ class AnalyzePanel:
                 box = QtGui.QDoubleSpinBox()
                 box.setDecimals(2)
                 box.setSingleStep(0.5)
-                box.setSpecialValueText("auto")
+                if key == "outlier_threshold":  # 0 means automatic there, a value elsewhere
+                    box.setSpecialValueText("auto")
             else:
                 box = QtGui.QSpinBox()
             box.setObjectName(key)
@@ -154,7 +158,7 @@ class AnalyzePanel:
 
     def set_values(self, **values) -> None:
         """Set spin boxes by key (``seeds``, ``neighbors``, ``dim``, ``outlier_threshold``,
-        ``random_seed``) or ``region=False`` to analyse the whole mesh."""
+        ``random_seed``, ``min_set_percent``) or ``region=False`` to analyse the whole mesh."""
         for key, value in values.items():
             if key == "region":
                 self.region_box.setChecked(bool(value) and bool(self.region))
@@ -167,6 +171,7 @@ class AnalyzePanel:
         """Return the analysis parameters by PcsAnalysis property name."""
         params = {prop: self.inputs[key].value() for key, _l, prop, *_ in FIELDS}
         params["OutlierThreshold"] = float(params["OutlierThreshold"])
+        params["MinSetPercent"] = float(params["MinSetPercent"])
         params["RegionFaces"] = list(self.region) if self.region_box.isChecked() else []
         params["MaxEdge"] = 0.0
         return params

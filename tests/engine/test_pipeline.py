@@ -50,6 +50,18 @@ def test_sets_are_pure_cover_components_and_are_few(analysed, name):
     assert ev["sets"] <= 3 * ev["components"], ev
 
 
+@pytest.mark.parametrize("name,random_state", [("mug", 3), ("mug", 6), ("plate_boss", 6),
+                                               ("plate_boss", 7), ("box_cylinders", 3)])
+def test_bar_holds_for_other_random_seeds(analysed, name, random_state):
+    # seeds that once failed (the mug's handle rejected, the plate's stubs not joined); the
+    # whole sweep over random seeds 0-9 is in docs/quality.md
+    s, res, _ = analysed(name, random_state=random_state)
+    ev = eval_samples.evaluate(s, res)
+    assert ev["min_purity"] >= 0.9, ev
+    assert ev["covered"], ev["coverage"]
+    assert ev["sets"] <= 3 * ev["components"], ev
+
+
 def test_kinds_of_the_main_sets(analysed):
     expect = {"cylinder": "extrusion", "torus_arc": "revolve", "spring": "helical",
               "curved_sweep": "sweep", "cone_frustum": "loft", "tee": "extrusion"}
@@ -378,3 +390,5 @@ def test_cli_bad_input_exit_2_one_line(tmp_path, content, suffix, msg):
 def test_cli_bad_arguments_exit_2(tmp_path):
     r = _cli("sections", "x.stl", "--seeds", "0")
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+    r = _cli("analyze", "x.stl", "--min-set-percent", "120")
+    assert r.returncode == 2 and "0..100" in r.stderr

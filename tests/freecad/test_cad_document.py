@@ -147,7 +147,24 @@ class TestAnalysis(DocumentTestCase):
             make.make_analysis(self.doc, mesh_obj, {"Seedz": 10})
         with self.assertRaises(ValueError):
             make.make_analysis(self.doc, mesh_obj, {"Seeds": 0})
+        with self.assertRaises(ValueError):
+            make.make_analysis(self.doc, mesh_obj, {"MinSetPercent": 150})
         self.assertEqual([o.Name for o in self.doc.Objects], [mesh_obj.Name])
+
+    def test_smallest_set_percent_reaches_the_engine(self):
+        mesh_obj, _ = sample_mesh_feature(self.doc)
+        analysis = make.make_analysis(self.doc, mesh_obj, {"Seeds": SEEDS},
+                                      result=EngineResult.get())
+        self.assertEqual(analysis.MinSetPercent, 2.5)
+        self.assertAlmostEqual(objects.analysis_params(analysis).min_set_share, 0.025)
+        key = objects.input_key(analysis)
+        analysis.MinSetPercent = 1.0
+        self.assertAlmostEqual(objects.analysis_params(analysis).min_set_share, 0.01)
+        self.assertNotEqual(objects.input_key(analysis), key)  # the engine must run again
+        analysis.MinSetPercent = 2.5
+        self.assertEqual(objects.input_key(analysis), key)
+        self.assertEqual(objects.normalise_params({"min_set_percent": "1.5"}),
+                         {"MinSetPercent": 1.5})
 
     def test_alternative_clustering(self):
         mesh_obj, _ = sample_mesh_feature(self.doc)

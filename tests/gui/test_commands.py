@@ -289,8 +289,13 @@ class TestAnalyze(GuiDocumentTestCase):
         self.assertIsNotNone(panel)
         defaults = {k: b.value() for k, b in panel.inputs.items()}
         self.assertEqual(defaults, {"seeds": 500, "neighbors": 10, "dim": 5,
-                                    "outlier_threshold": 0.0, "random_seed": 0})
-        panel.set_values(seeds=SEEDS, neighbors=10, dim=5, random_seed=0)
+                                    "outlier_threshold": 0.0, "random_seed": 0,
+                                    "min_set_percent": 2.5})
+        self.assertEqual(panel.inputs["outlier_threshold"].specialValueText(), "auto")
+        self.assertEqual(panel.inputs["min_set_percent"].specialValueText(), "")  # 0 is 0 %
+        panel.set_values(min_set_percent=1.5)
+        self.assertEqual(panel.values()["MinSetPercent"], 1.5)
+        panel.set_values(seeds=SEEDS, neighbors=10, dim=5, random_seed=0, min_set_percent=2.5)
         save_widget(panel.form, "panel_analyze.png")
         undo_before = self.doc.UndoCount
         watch = ReportWatch()
