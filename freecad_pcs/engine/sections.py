@@ -143,12 +143,11 @@ def slice_chain(index: SlicingIndex, p: np.ndarray, n: np.ndarray):
     if len(faces) == 0:
         return None
     pn = float(p @ n)
-    dcen = index.face_centroids[faces] @ n - pn
-    faces = faces[np.abs(dcen) <= index.face_radius[faces]]
-    if len(faces) == 0:
-        return None
+    # signed distances of all vertices at once (one matrix-vector product), then gathered per
+    # candidate face: cheaper than filtering by centroid first and gathering 3x3 coordinates
+    dv = index.vertices @ n - pn
     fv = index.faces[faces]
-    d = (index.vertices[fv] @ n) - pn  # (m,3)
+    d = dv[fv]  # (m,3)
     sg = d >= 0.0
     c01 = sg[:, 0] != sg[:, 1]
     c12 = sg[:, 1] != sg[:, 2]
