@@ -40,7 +40,7 @@ def transaction(doc, name: str):
         yield doc
     except BaseException:
         doc.abortTransaction()
-        close_pending_transaction(doc, name)
+        close_pending_transaction(doc, name, abort=True)
         if not undo_mode:
             doc.UndoMode = undo_mode
         raise
@@ -50,11 +50,15 @@ def transaction(doc, name: str):
         doc.UndoMode = undo_mode
 
 
-def close_pending_transaction(doc, name: str) -> None:
-    """Close the application's active transaction ``name`` if ``doc`` recorded nothing in it."""
+def close_pending_transaction(doc, name: str, abort: bool = False) -> None:
+    """Close the application's active transaction ``name`` if ``doc`` recorded nothing in it.
+
+    ``abort``: on the error path, so that what the failed block changed in another document
+    is undone rather than committed.
+    """
     import FreeCAD
 
     get = getattr(FreeCAD, "getActiveTransaction", None)
     active = get() if get is not None else None
     if active and active[0] == name and not getattr(doc, "HasPendingTransaction", False):
-        FreeCAD.closeActiveTransaction(False, active[1])
+        FreeCAD.closeActiveTransaction(bool(abort), active[1])

@@ -20,10 +20,14 @@ def neighbourhood_frequency(neighbors, copies=None) -> np.ndarray:
     neighbors : (N, K) int
     copies : (N,) int, optional
         How many coinciding sections each row stands for (the pipeline groups copies of one
-        section found from several seeds and keeps one). Counted as if the copies were there:
-        a section's own m - 1 copies list it (they are its nearest), and each of the m copies
-        of a row lists that row's first K - (m - 1) neighbours (the rest of its K slots are
-        taken by its own copies). Without it every row is one section.
+        section found from several seeds and keeps one). A section's own m - 1 copies list it
+        (they are its nearest), and each of the m copies of a row lists that row's first
+        K - (m - 1) neighbours (the rest of its K slots are taken by its own copies). This
+        approximates the graph with the copies kept; it is not that graph exactly, which
+        would also give each listed neighbour as many slots as it has copies (and so reach
+        fewer distinct neighbours). A review measured that exact count at about twice as many
+        outliers on plate_boss and five times on the mug; it was not adopted (nor evaluated
+        against the quality bar). Without ``copies`` every row is one section.
     Returns
     -------
     (N,) int

@@ -280,12 +280,14 @@ def similarity_graph(sections: list[Section], params: SimilarityParams | None = 
         have |= done
         dist = np.where(done, np.linalg.norm(V, axis=2), np.inf)
         kth = np.sort(dist, axis=1)[:, k - 1]
-        more = ~done & (bound <= kth[:, None])
+        more = ~done & np.isfinite(bound) & (bound <= kth[:, None])
         if not more.any():
             break
         done |= more
     dist = np.where(done, np.linalg.norm(V, axis=2), np.inf)
-    order = np.argsort(dist, axis=1, kind="stable")[:, :k]
+    # self last among equals (a row of only infinite distances must not list itself)
+    is_self = (cand == np.arange(N)[:, None]).astype(np.int8)
+    order = np.lexsort((is_self, dist), axis=1)[:, :k]
     return SimilarityGraph(neighbors=cand[rows, order], vectors=V[rows, order],
                            distances=dist[rows, order])
 

@@ -182,6 +182,20 @@ def test_similarity_graph_equals_every_pair_computed(rng):
         np.testing.assert_allclose(np.linalg.norm(g.vectors[i], axis=1), g.distances[i])
 
 
+def test_degenerate_sections_never_list_themselves():
+    # five zero-size sections leave rows with fewer than k finite candidates: the pruned
+    # graph once let a section back in as its own neighbour
+    secs = []
+    for i in range(5):  # all points of a section coincide: size 0, every bound infinite
+        p = np.repeat([[0.0, 0.0, float(i)]], 4, axis=0)
+        secs.append(Section(id=i, seed_vertex=i, origin=p[0], normal=np.array([0, 0, 1.0]),
+                            points=p, normals=np.tile([1.0, 0, 0], (4, 1)), closed=True,
+                            gauss_fit_error=0.0))
+    with np.errstate(all="ignore"):
+        g = similarity_graph(secs, SimilarityParams(k=3))
+    assert not any(i in g.neighbors[i] for i in range(len(secs)))
+
+
 def test_descriptors_resample_each_section_as_resample_polyline(rng):
     # describe_sections resamples all sections in one interpolation; same as one at a time
     secs = []
