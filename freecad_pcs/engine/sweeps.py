@@ -274,6 +274,11 @@ def _loft_to_caps(geo, sections, model, params) -> dict:
     ext.fit_paths()
     ext.measure_profiles()
     out = ext.kind_params("loft", model)
+    # the trajectory block and path length follow the extended loft too
+    tt = np.array([ext.s[int(i)] for i in ext.order])
+    geo.line_ends = (ext.cbar + tt.min() * ext.e, ext.cbar + tt.max() * ext.e)
+    geo.path_length = float(tt.max() - tt.min())
+    geo.evidence["path_length"] = geo.path_length
     geo.evidence["extent"] = {"source": "mesh", "cap_offsets": [off for _, off in found]}
     return out
 

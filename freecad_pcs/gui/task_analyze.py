@@ -253,6 +253,7 @@ class AnalyzePanel:
             self._end("failed", exc)
             return None
         self._params = params
+        self._arrays = arrays  # what the engine sees: the result must belong to this mesh
         self._started = time.perf_counter()
         self._set_running(True)
         if sync:
@@ -357,6 +358,16 @@ class AnalyzePanel:
         mesh_obj = self._mesh()
         if mesh_obj is None:
             raise ValueError(f"the mesh {self.mesh_label!r} was removed during the analysis")
+        used = getattr(self, "_arrays", None)
+        if used is not None:
+            import numpy as np
+
+            from freecad_pcs.cad import objects
+
+            now = objects.mesh_arrays(mesh_obj)
+            if not (np.array_equal(now[0], used[0]) and np.array_equal(now[1], used[1])):
+                raise ValueError(f"the mesh {self.mesh_label!r} changed during the analysis; "
+                                 "run it again")
         doc = mesh_obj.Document
         result, model = result
         with common.undo_step(doc, UNDO_NAME):

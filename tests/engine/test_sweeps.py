@@ -204,6 +204,7 @@ def test_lofts(name):
     assert abs(min(ends) - h.min()) < 0.01 * length and abs(max(ends) - h.max()) < 0.01 * length
     assert st["params"]["evidence"]["extent"]["source"] == "mesh"
     assert all(0 < off < 0.2 * length for off in st["params"]["evidence"]["extent"]["cap_offsets"])
+    assert st["trajectory"]["length"] > 0.97 * length  # the path spans the extended loft
 
 
 def test_cone_loft_profiles_are_circles_with_iso_parameters_lined_up():

@@ -465,6 +465,21 @@ class TestAnalyze(GuiDocumentTestCase):
         self.assertIn("removed", panel.error)
         self.assertEqual(object_names(self.doc), [keep.Name])
 
+    def test_mesh_changed_during_the_run(self):
+        from freecad_pcs.gui.task_analyze import AnalyzePanel
+
+        mesh_obj = add_sample_mesh(self.doc)
+        before = object_names(self.doc)
+        panel = AnalyzePanel(mesh_obj)
+        panel.set_values(seeds=SEEDS)
+        panel.run()
+        # moved while the engine runs: the result would belong to the old position
+        mesh_obj.Placement = FreeCAD.Placement(FreeCAD.Vector(5, 0, 0), FreeCAD.Rotation())
+        wait_for(lambda: panel.finished, timeout=60)
+        self.assertEqual(panel.outcome, "failed")
+        self.assertIn("changed during the analysis", panel.error)
+        self.assertEqual(object_names(self.doc), before)
+
     def test_a_one_triangle_mesh(self):
         from freecad_pcs.gui.task_analyze import AnalyzePanel
 
