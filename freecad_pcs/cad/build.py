@@ -317,13 +317,7 @@ def _helical(doc, sid, params, made):
     left = str(params.get("handedness", "right")).lower().startswith("l")
     _set_enum(helix, "LocalCoord", "Left-handed" if left else "Right-handed", int(left))
     helix.Placement = geometry.frame_placement(base, x, y, axis)
-    sweep = doc.addObject("Part::Sweep", f"Sweep_set{sid}")
-    made.append(sweep)
-    sweep.Sections = [sk]
-    sweep.Spine = (helix, [])
-    sweep.Solid = bool(prof.get("closed", True))
-    sweep.Frenet = True
-    return [sk], sweep
+    return [sk], _part_sweep(doc, sid, sk, helix, prof, frenet=True, made=made)
 
 
 def _path(doc, sid, params, made):
@@ -338,13 +332,18 @@ def _sweep(doc, sid, params, made):
     prof = _profile(params)
     sk = _sketch(doc, sid, prof, made)
     path = _path(doc, sid, params, made)
+    return [sk], _part_sweep(doc, sid, sk, path, prof, frenet=False, made=made)
+
+
+def _part_sweep(doc, sid, sketch, spine, prof, frenet: bool, made):
+    """A Part::Sweep of ``sketch`` along ``spine`` (solid when the profile is closed)."""
     sweep = doc.addObject("Part::Sweep", f"Sweep_set{sid}")
     made.append(sweep)
-    sweep.Sections = [sk]
-    sweep.Spine = (path, [])
+    sweep.Sections = [sketch]
+    sweep.Spine = (spine, [])
     sweep.Solid = bool(prof.get("closed", True))
-    sweep.Frenet = False
-    return [sk], sweep
+    sweep.Frenet = frenet
+    return sweep
 
 
 def _profiles(params):

@@ -424,18 +424,41 @@ def sets_of(analysis) -> list:
     return sorted(found, key=lambda o: o.SetId)
 
 
-class PcsAnalysis:
-    """Proxy of an ``App::FeaturePython``: the engine's analysis of one mesh."""
+class _Proxy:
+    """What both proxies share: their properties, added again to files saved without some
+    (``onDocumentRestored``), and the saved state (``Type``, a version)."""
 
-    Type = "PcsAnalysis"
+    Type = ""
+    PROPERTIES: tuple = ()
 
     def __init__(self, obj):
-        self.Type = "PcsAnalysis"
-        add_missing_properties(obj, ANALYSIS_PROPERTIES)
+        self.Type = type(self).Type
+        add_missing_properties(obj, self.PROPERTIES)
         obj.Proxy = self
 
     def onDocumentRestored(self, obj):  # noqa: N802 - FreeCAD's name
-        add_missing_properties(obj, ANALYSIS_PROPERTIES)
+        add_missing_properties(obj, self.PROPERTIES)
+
+    # FreeCAD 0.21+ calls dumps/loads; 0.20 calls __getstate__/__setstate__.
+    def dumps(self):
+        return {"Type": self.Type, "version": 1}
+
+    def loads(self, state):
+        if isinstance(state, dict):
+            self.Type = state.get("Type", type(self).Type)
+
+    def __getstate__(self):
+        return self.dumps()
+
+    def __setstate__(self, state):
+        self.loads(state)
+
+
+class PcsAnalysis(_Proxy):
+    """Proxy of an ``App::FeaturePython``: the engine's analysis of one mesh."""
+
+    Type = "PcsAnalysis"
+    PROPERTIES = ANALYSIS_PROPERTIES
 
     def execute(self, obj):
         """Rerun the engine only if the mesh or a parameter changed since ``ResultJson``."""
@@ -461,19 +484,6 @@ class PcsAnalysis:
             f"{obj.Label}: engine rerun ({time.perf_counter() - began:.1f} s); "
             f"{obj.SetCount} sets: re-create the sets to see them\n")
 
-    # FreeCAD 0.21+ calls dumps/loads; 0.20 calls __getstate__/__setstate__.
-    def dumps(self):
-        return {"Type": self.Type, "version": 1}
-
-    def loads(self, state):
-        if isinstance(state, dict):
-            self.Type = state.get("Type", "PcsAnalysis")
-
-    def __getstate__(self):
-        return self.dumps()
-
-    def __setstate__(self, state):
-        self.loads(state)
 
 
 # -- PcsSet ---------------------------------------------------------------------------------
@@ -615,18 +625,11 @@ def apply_color(obj) -> None:
                 pass
 
 
-class PcsSet:
+class PcsSet(_Proxy):
     """Proxy of a ``Part::FeaturePython``: one set of sections (a sweep component)."""
 
     Type = "PcsSet"
-
-    def __init__(self, obj):
-        self.Type = "PcsSet"
-        add_missing_properties(obj, SET_PROPERTIES)
-        obj.Proxy = self
-
-    def onDocumentRestored(self, obj):  # noqa: N802 - FreeCAD's name
-        add_missing_properties(obj, SET_PROPERTIES)
+    PROPERTIES = SET_PROPERTIES
 
     def onChanged(self, obj, prop):  # noqa: N802 - FreeCAD's name
         if prop == "Color" and "Restore" not in getattr(obj, "State", []):
@@ -638,15 +641,3 @@ class PcsSet:
         except Exception as exc:  # noqa: BLE001 - reported on the object, never a dialog
             FreeCAD.Console.PrintError(f"{obj.Label}: cannot draw the sections: {exc}\n")
 
-    def dumps(self):
-        return {"Type": self.Type, "version": 1}
-
-    def loads(self, state):
-        if isinstance(state, dict):
-            self.Type = state.get("Type", "PcsSet")
-
-    def __getstate__(self):
-        return self.dumps()
-
-    def __setstate__(self, state):
-        self.loads(state)

@@ -57,6 +57,15 @@ class TerminalStream:
             self._stream.flush()
 
 
+def with_alternative(result_json):
+    """The result with one more alternative clustering: every non-outlier section in one set."""
+    doc = json.loads(result_json)
+    labels = [-1 if s["outlier"] else 0 for s in doc["sections"]]
+    doc["alternatives"] = list(doc.get("alternatives", [])) + [
+        {"n_sets": 1, "silhouette": 0.0, "labels": labels}]
+    return doc
+
+
 class DocumentTestCase(unittest.TestCase):
     """A test with a fresh FreeCAD document ``self.doc``, closed again after the test."""
 

@@ -18,7 +18,7 @@ import unittest
 import FreeCAD
 import Mesh
 import numpy as np
-from pcs_testing import DocumentTestCase
+from pcs_testing import DocumentTestCase, with_alternative
 from test_cad_build import cylinder_set, stepped_shaft_sets
 
 from freecad_pcs.cad import build, deviation, export, make, objects
@@ -54,15 +54,6 @@ class EngineResult:
             finally:
                 FreeCAD.closeDocument(doc.Name)
         return cls._cached
-
-
-def with_alternative(result_json):
-    """The result with one extra alternative: every non-outlier section in one set."""
-    doc = json.loads(result_json)
-    labels = [-1 if s["outlier"] else 0 for s in doc["sections"]]
-    doc["alternatives"] = list(doc.get("alternatives", [])) + [
-        {"n_sets": 1, "silhouette": 0.0, "labels": labels}]
-    return doc
 
 
 class TestAnalysis(DocumentTestCase):

@@ -21,7 +21,8 @@ import FreeCAD
 import FreeCADGui
 import Mesh
 import numpy as np
-from pcs_testing import DocumentTestCase
+from gui_testing import process_events, screenshot_dir
+from pcs_testing import DocumentTestCase, with_alternative
 from PySide import QtCore, QtGui
 
 from freecad_pcs.cad import make, objects
@@ -35,19 +36,6 @@ SCREEN_SIZE = (1000, 750)
 def setUpModule():
     FreeCADGui.activateWorkbench(WORKBENCH)
     process_events()
-
-
-def screenshot_dir():
-    from pcs_testing import repo_root
-
-    path = os.environ.get("PCS_SCREENSHOT_DIR") or os.path.join(repo_root(), "out", "gui")
-    os.makedirs(path, exist_ok=True)
-    return path
-
-
-def process_events():
-    FreeCADGui.updateGui()
-    QtGui.QApplication.processEvents()
 
 
 def wait_for(predicate, timeout=60.0, during=None):
@@ -214,15 +202,6 @@ class EngineResult:
     """The tee's engine result, computed once (by the first test that needs it)."""
 
     json = None
-
-
-def with_alternative(result_json):
-    """The result with one more alternative clustering: every non-outlier section in one set."""
-    doc = json.loads(result_json)
-    labels = [-1 if s["outlier"] else 0 for s in doc["sections"]]
-    doc["alternatives"] = list(doc.get("alternatives", [])) + [
-        {"n_sets": 1, "silhouette": 0.0, "labels": labels}]
-    return doc
 
 
 def analysis_with_sets(doc, mesh_obj, alternative=False):

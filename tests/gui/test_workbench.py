@@ -9,21 +9,11 @@ import unittest
 
 import FreeCAD
 import FreeCADGui
+from gui_testing import process_events, screenshot_dir
 from pcs_testing import DocumentTestCase, repo_root
 from PySide import QtGui
 
 WORKBENCH = "PcsWorkbench"
-
-
-def screenshot_dir():
-    path = os.environ.get("PCS_SCREENSHOT_DIR") or os.path.join(repo_root(), "out", "gui")
-    os.makedirs(path, exist_ok=True)
-    return path
-
-
-def process_events():
-    FreeCADGui.updateGui()
-    QtGui.QApplication.processEvents()
 
 
 def non_white_fraction(image, step=4):
