@@ -39,7 +39,7 @@ if ROOT not in sys.path:
 
 
 def _out(text):
-    sys.__stdout__.write("\n" + text)  # FreeCAD's progress bars end without a newline
+    sys.__stdout__.write("\n" + text + "\n")  # FreeCAD's progress bars end without a newline
     sys.__stdout__.flush()
 
 

@@ -148,11 +148,14 @@ def _vertical_edges(shape):
 
 
 def make_plate_holes(rng):
-    """Rectangular plate with 2-6 through holes and, half of the time, a through slot."""
+    """Rectangular plate with 2-6 through holes, maybe a through slot and rounded corners."""
     L = _step(rng, 60, 160, 5)
     W = _step(rng, 40, 120, 5)
     T = _step(rng, 4, 12)
     plate = Part.makeBox(L, W, T)
+    corner = float(_pick(rng, (3, 5, 8, 10))) if rng.rand() < 0.5 else 0.0
+    if corner:
+        plate = plate.makeFillet(corner, _vertical_edges(plate))
     taken = []
     slot = None
     if rng.rand() < 0.5:
@@ -165,15 +168,16 @@ def make_plate_holes(rng):
         # The slot's bounding circle keeps the holes away from it.
         taken.append((sx, sy, sl / 2.0 + sw / 2.0))
     n = int(rng.randint(2, 7))
-    holes = _place_holes(rng, n, HOLE_DIAMETERS, (0, 0, L, W), taken)
+    # A wall of at least the corner radius keeps the holes clear of the rounded corners.
+    holes = _place_holes(rng, n, HOLE_DIAMETERS, (0, 0, L, W), taken, wall=max(WALL, corner))
     tools = [_cyl(d / 2.0, T, x, y) for x, y, d in holes]
-    area = L * W - _hole_area(holes)
+    area = L * W - (4 - math.pi) * corner ** 2 - _hole_area(holes)
     if slot is not None:
         tools.append(_stadium(slot["length"], slot["width"], slot["center"][0],
                               slot["center"][1], slot["along"] == "x", T))
         area -= slot["length"] * slot["width"] + math.pi * (slot["width"] / 2.0) ** 2
     shape = _solid(_cut(plate, tools))
-    dims = {"length": L, "width": W, "thickness": T,
+    dims = {"length": L, "width": W, "thickness": T, "corner_radius": corner,
             "holes": [{"center": [x, y], "diameter": d} for x, y, d in holes], "slot": slot}
     return shape, {"kind": "plate_holes", "units": "mm", "dims": dims,
                    "volume_analytic": area * T}

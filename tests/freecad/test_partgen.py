@@ -31,6 +31,7 @@ def volume_from_dims(kind, d):
     """The part's volume from its recorded dimensions, by hand (None where there is no form)."""
     if kind == "plate_holes":
         area = d["length"] * d["width"] - sum(_circle(h["diameter"]) for h in d["holes"])
+        area -= (4 - math.pi) * d["corner_radius"] ** 2
         if d["slot"]:
             area -= d["slot"]["length"] * d["slot"]["width"] + _circle(d["slot"]["width"])
         return area * d["thickness"]
