@@ -17,6 +17,15 @@ Constraints are added one at a time and each is kept only if the sketch still so
 moving away from the measured profile: a constraint made redundant by the others (the second
 horizontal side of a slot with equal radii) or contradicting noisy data is left out, never the
 geometry. The dynamic property ``PcsProfile`` records what was drawn.
+
+Several closed loops can share one sketch (a plate's outline with its holes, for one Pad):
+:func:`add_loop` draws a loop after the geometry already in the sketch (its constraints refer
+to the new geometry by the index offset) and gives its dimensions unique names (``Radius``,
+``Radius_2``, ...); a circle of the same radius as an earlier one gets ``Equal`` instead of a
+second radius (one value for equal holes). With ``complete=True`` lines get lengths and
+the remaining free vertices coordinates, each kept only if it is neither redundant nor
+conflicting, so the sketch becomes fully constrained where the geometry allows;
+:func:`sketch_status` reports it.
 """
 
 from __future__ import annotations
@@ -39,8 +48,20 @@ SOLVER_TOLERANCE = 0.01
 
 _Z = FreeCAD.Vector(0, 0, 1)
 
+#: A loop without primitive of more points than this is drawn as one B-spline, else as lines.
+POLYLINE_MAX_POINTS = 40
 
-def make_profile_sketch(doc, profile: dict, name: str = "Profile", constrain: bool = True):
+#: Positions of geometry indices in the arguments of each constraint kind (for offsets).
+_GEO_ARGS = {
+    "Coincident": (0, 2), "Tangent": (0, 2), "PointOnObject": (0, 2),
+    "DistanceX": (0, 2), "DistanceY": (0, 2),
+    "Horizontal": (0,), "Vertical": (0,), "Radius": (0,), "Diameter": (0,), "Block": (0,),
+    "Perpendicular": (0, 1), "Parallel": (0, 1), "Equal": (0, 1),
+}
+
+
+def make_profile_sketch(doc, profile: dict, name: str = "Profile", constrain: bool = True,
+                        complete: bool = False):
     """Create a sketch of a PROFILE on its plane; return the SketchObject.
 
     Parameters
@@ -52,6 +73,9 @@ def make_profile_sketch(doc, profile: dict, name: str = "Profile", constrain: bo
         Object name (FreeCAD makes it unique) and label.
     constrain : bool
         Add constraints and dimensions to primitives (True) or draw bare geometry.
+    complete : bool
+        Also add lengths and vertex coordinates until the sketch is fully constrained where
+        the solver accepts them (see :func:`add_loop`).
 
     Raises
     ------
@@ -65,7 +89,7 @@ def make_profile_sketch(doc, profile: dict, name: str = "Profile", constrain: bo
     try:
         sk.Label = name
         sk.Placement = placement
-        drawn = fill_sketch(sk, profile, constrain)
+        drawn = fill_sketch(sk, profile, constrain, complete)
         sk.addProperty("App::PropertyString", "PcsProfile", "PCS",
                        "What the profile was drawn as (freecad-pcs)")
         sk.PcsProfile = drawn
@@ -76,8 +100,8 @@ def make_profile_sketch(doc, profile: dict, name: str = "Profile", constrain: bo
     return sk
 
 
-def fill_sketch(sk, profile: dict, constrain: bool = True) -> str:
-    """Draw ``profile`` into an empty sketch; return what was drawn.
+def fill_sketch(sk, profile: dict, constrain: bool = True, complete: bool = False) -> str:
+    """Draw ``profile`` into a sketch (after any geometry already there); return what was drawn.
 
     One of ``"circle"``, ``"rectangle"``, ``"slot"``, ``"polygon"``, ``"bspline"``
     (poles used) or ``"bspline-interpolated"``; ``"+free"`` is appended when the solver
@@ -94,10 +118,71 @@ def fill_sketch(sk, profile: dict, constrain: bool = True) -> str:
             FreeCAD.Console.PrintWarning(
                 f"{sk.Label}: {kind} primitive unusable ({exc}); drawing a B-spline\n")
         else:
-            return _draw(sk, plan, size, constrain)
+            return _draw(sk, plan, size, constrain, complete)
     curve, how = geometry.profile_bspline(profile)
-    sk.addGeometry(curve, False)
+    geo = sk.addGeometry(curve, False)
+    if constrain and complete:
+        _try(sk, (None, "Block", geo), _endpoints(sk), size)
     return "bspline" if how == "poles" else "bspline-interpolated"
+
+
+def add_loop(sk, loop: dict, constrain: bool = True, complete: bool = True,
+             circles: list | None = None) -> str:
+    """Draw one closed LOOP of a MODEL feature into ``sk``, after its existing geometry.
+
+    Parameters
+    ----------
+    sk : Sketcher::SketchObject
+    loop : dict
+        ``points2d`` ((n, 2) closed polyline, no repeated end point) and ``primitive``
+        (PRIMITIVE dict or None), in the sketch's 2D frame.
+    constrain, complete : bool
+        As in :func:`make_profile_sketch`.
+    circles : list or None
+        ``(geometry index, radius)`` of the circles drawn so far into this sketch; a circle of
+        the same radius (within 1e-9 relative) is made ``Equal`` to the first of them instead
+        of getting its own radius. The new circle is appended.
+
+    Returns
+    -------
+    str
+        What was drawn: as :func:`fill_sketch`, or ``"polyline"`` (lines through the points).
+    """
+    pts = loop.get("points2d") or []
+    prim = loop.get("primitive") or None
+    profile = {"closed": True, "points2d": pts, "primitive": prim, "bspline": None}
+    size = geometry.profile_size(profile)
+    if prim is None or prim.get("type") not in ("circle", "polygon"):
+        p = geometry.dedupe(geometry.as_array(pts, 2), closed=True) if len(pts) else []
+        if 3 <= len(p) <= POLYLINE_MAX_POINTS:
+            return _draw(sk, _polyline_plan(p, size), size, constrain, complete)
+        return fill_sketch(sk, {**profile, "primitive": None}, constrain, complete)
+    if prim.get("type") == "circle" and circles is not None:
+        try:
+            plan = _circle_plan(prim)
+        except (ValueError, KeyError, TypeError) as exc:
+            FreeCAD.Console.PrintWarning(
+                f"{sk.Label}: circle primitive unusable ({exc}); drawing a B-spline\n")
+            return fill_sketch(sk, {**profile, "primitive": None}, constrain, complete)
+        r = float(prim["radius"])
+        same = [g for g, r0 in circles if abs(r0 - r) <= 1e-9 * max(r0, r)]
+        if same:
+            plan.equal_to = same[0]
+        circles.append((len(sk.Geometry), r))
+        return _draw(sk, plan, size, constrain, complete)
+    return fill_sketch(sk, profile, constrain, complete)
+
+
+def sketch_status(sk) -> dict:
+    """Return ``{"solve": code, "fully_constrained": bool or None}`` of a sketch.
+
+    ``solve`` is :meth:`solve`'s code (0: solved; -2 redundant, -3 conflicting, -4
+    over-constrained); ``fully_constrained`` is the sketch's ``FullyConstrained`` flag, which
+    ``solve()`` updates on FreeCAD 0.20.2 and 1.0 (None where the property does not exist).
+    """
+    code = int(sk.solve())
+    flag = getattr(sk, "FullyConstrained", None)
+    return {"solve": code, "fully_constrained": None if flag is None else bool(flag)}
 
 
 # -- plans: geometry plus the constraints that describe it ----------------------------------
@@ -114,6 +199,28 @@ class _Plan:
         self.joins = []  # Sketcher.Constraint factories: (kind, args...)
         self.dims = []  # (name or None, kind, args...)
         self.fixed = None  # (geo, pos, (u, v)) point fixed to the origin by distances
+        self.equal_to = None  # absolute index of a circle whose radius this circle shares
+
+    def shift(self, offset: int) -> None:
+        """Make the plan's geometry indices absolute: add ``offset`` to every index >= 0."""
+        if not offset:
+            return
+        self.joins = [tuple(_shifted(c, offset) if c is not None else None for c in pair)
+                      for pair in self.joins]
+        self.dims = [(d[0], *_shifted(d[1:], offset)) for d in self.dims]
+        if self.fixed is not None:
+            self.fixed = (self.fixed[0] + offset, *self.fixed[1:])
+
+
+def _shifted(constraint: tuple, offset: int) -> tuple:
+    """``(kind, args...)`` with the geometry indices (>= 0) of ``args`` moved by ``offset``."""
+    kind, args = constraint[0], list(constraint[1:])
+    for k in _GEO_ARGS.get(kind, (0,)):
+        if k < len(args) and isinstance(args[k], int) and args[k] >= 0:
+            args[k] += offset
+    if kind == "Distance" and len(args) == 5 and args[2] >= 0:  # point-to-point distance
+        args[2] += offset
+    return (kind, *args)
 
 
 def _circle_plan(prim: dict) -> _Plan:
@@ -180,6 +287,14 @@ def _polygon_plan(prim: dict, closed: bool, size: float) -> _Plan:
     if plan.name == "rectangle" and len(lines) == 4 and count == 4:
         _rectangle_dims(plan, prim, lines)
     plan.fixed = (0, plan.ends[0][0], [float(x) for x in plan.points[0][0]])
+    return plan
+
+
+def _polyline_plan(points: np.ndarray, size: float) -> _Plan:
+    """Lines through the closed polyline ``points`` ((n, 2), n >= 3), joined end to start."""
+    n = len(points)
+    segs = [{"type": "line", "start": points[i], "end": points[(i + 1) % n]} for i in range(n)]
+    plan = _polygon_plan({"segments": segs, "name": "polyline"}, True, size)
     return plan
 
 
@@ -259,11 +374,22 @@ def _try(sk, entry, before, size) -> bool:
     status = sk.solve()
     if status == 0 and _shift(sk, before) <= SOLVER_TOLERANCE * size:
         if name:
-            sk.renameConstraint(index, name)
+            sk.renameConstraint(index, _unique_name(sk, name))
         return True
     sk.delConstraint(index)
     sk.solve()
     return False
+
+
+def _unique_name(sk, name: str) -> str:
+    """``name``, or ``name_2``, ``name_3``... if the sketch already has a constraint so named."""
+    taken = {c.Name for c in sk.Constraints}
+    if name not in taken:
+        return name
+    k = 2
+    while f"{name}_{k}" in taken:
+        k += 1
+    return f"{name}_{k}"
 
 
 def _shift(sk, before) -> float:
@@ -273,30 +399,39 @@ def _shift(sk, before) -> float:
     return float(np.abs(after - before).max()) if len(before) else 0.0
 
 
-def _draw(sk, plan: _Plan, size: float, constrain: bool) -> str:
+def _draw(sk, plan: _Plan, size: float, constrain: bool, complete: bool = False) -> str:
     """Add the plan's geometry and, one by one, the constraints the solver accepts.
 
+    The geometry goes after what the sketch already holds (the plan's indices are shifted).
     Joins first (tangent where the profile is smooth there, else coincident), then the
-    dimensions and orientations, then the fixed point. A constraint that makes the sketch
-    redundant, conflicting or moves it (more than :data:`SOLVER_TOLERANCE`) is dropped; a
-    dropped join leaves the sketch with its bare geometry (``"+free"``).
+    dimensions and orientations, then the fixed point, then (``complete``) line lengths and
+    vertex coordinates. A constraint that makes the sketch redundant, conflicting or moves it
+    (more than :data:`SOLVER_TOLERANCE`) is dropped; a dropped join leaves the loop with its
+    bare geometry (``"+free"``).
     """
+    offset = len(sk.Geometry)
+    plan.shift(offset)
+    if plan.equal_to is not None:
+        plan.dims = [(None, "Equal", plan.equal_to, d[2]) if d[1] == "Radius" else d
+                     for d in plan.dims]
     for g in plan.geometry:
         sk.addGeometry(g, False)
     if not constrain:
         return plan.name
+    n_before = len(sk.Constraints)
     before = _endpoints(sk)
-    complete = True
+    joined = True
     for primary, fallback in plan.joins:
         if primary is not None and _try(sk, (None, *primary), before, size):
             continue
-        complete &= _try(sk, (None, *fallback), before, size)
-    if not complete:
+        joined &= _try(sk, (None, *fallback), before, size)
+    if not joined:
         FreeCAD.Console.PrintWarning(
             f"{sk.Label}: the solver rejected the joins of the {plan.name}; "
             "keeping its geometry unconstrained\n")
-        for i in reversed(range(len(sk.Constraints))):
+        for i in reversed(range(n_before, len(sk.Constraints))):
             sk.delConstraint(i)
+        sk.solve()
         return plan.name + "+free"
     fixed = []
     if plan.fixed is not None:
@@ -304,9 +439,37 @@ def _draw(sk, plan: _Plan, size: float, constrain: bool) -> str:
         prefix = "Center" if plan.name == "circle" else None
         fixed = [((prefix + f[0]) if prefix and f[0] else None, *f[1:])
                  for f in _fixed_point_constraints(geo, pos, point, size)]
+    extra = _completion(plan, offset, size) if complete else []
     dropped = [e for e in plan.dims + fixed if not _try(sk, e, before, size)]
+    for e in extra:
+        _try(sk, e, before, size)
     if dropped:
         FreeCAD.Console.PrintLog(
             f"{sk.Label}: {len(dropped)} redundant or conflicting constraints left out: "
             f"{', '.join(e[1] for e in dropped)}\n")
     return plan.name
+
+
+def _completion(plan: _Plan, offset: int, size: float) -> list:
+    """Candidate constraints that fix what the plan leaves free: line lengths, then points.
+
+    Vertex coordinates are unnamed ``DistanceX``/``DistanceY`` from the sketch origin (or
+    ``PointOnObject`` on an axis); the solver check in :func:`_try` keeps only those that are
+    neither redundant nor conflicting.
+    """
+    out = []
+    for k, g in enumerate(plan.geometry):
+        if isinstance(g, Part.LineSegment):
+            out.append((None, "Distance", offset + k, float(g.length())))
+    for k, g in enumerate(plan.geometry):
+        if k >= len(plan.points):
+            break
+        start, end = plan.points[k]
+        pos0, pos1 = plan.ends[k]
+        for pos, point in ((pos0, start), (pos1, end)):
+            if pos in (1, 2):
+                out += _fixed_point_constraints(offset + k, pos, point, size)
+        if isinstance(g, Part.ArcOfCircle):
+            c = g.Center
+            out += _fixed_point_constraints(offset + k, 3, (c.x, c.y), size)
+    return [(None, *e[1:]) for e in out]

@@ -1,0 +1,622 @@
+"""The MODEL block (``docs``: model.md, version 1) built as FreeCAD features a designer edits.
+
+``build_model(doc, model)`` makes, for every body of the model:
+
+``mode="body"`` (default)
+    one ``PartDesign::Body``; per FEATURE, in order, a sketch inside the Body placed on the
+    feature's plane (``MapMode`` Deactivated, ``Placement`` = the plane) holding all its loops
+    (an outline and its holes are one sketch, as a designer draws them for one Pad), then
+    ``PartDesign::Pad`` / ``Pocket`` (extrude, add / cut) or ``PartDesign::Revolution`` /
+    ``Groove`` (revolve about the sketch's V axis). Features are labelled by the model's
+    ``name`` (``Pad base``, ``Pocket hole``), sketches ``Sketch <name>``.
+``mode="part"``
+    the Part workbench: the same sketches, ``Part::Extrusion`` (Solid, FaceMakerBullseye, so
+    holes are holes) / ``Part::Revolution``, then ``Part::Fuse`` / ``Part::Cut`` in order; one
+    result object per body.
+
+The MODEL's extrude solid is the region swept from the plane along ``+normal`` by ``length``,
+for cuts as well: a Pocket cuts opposite to its sketch's normal unless ``Reversed``, so pockets
+are made ``Reversed`` and every extruded feature's added/removed shape is checked to lie on
+the ``+normal`` side (flipped otherwise, whatever the FreeCAD version does).
+
+Nothing crashes and nothing fails silently: every loop is checked before OCC sees it (at
+least 3 distinct points, an area, no self-intersection, not crossing or repeating another loop
+of the feature, revolve loops in ``u >= 0``) and left out with a warning; after each
+feature's recompute the solid must be valid, one solid, and have grown (add) or shrunk (cut).
+A feature that fails is removed again with its sketch, and the Body's Tip stays on the last
+good feature. Every tolerance is relative to the loop's or feature's size (metres or mm).
+
+Redesign handles: the sketches' named constraints (``Radius``, ``Width``, ``Height``, see
+:mod:`freecad_pcs.cad.sketch`) and the features' ``Length`` / ``Angle``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import FreeCAD
+import numpy as np
+import Part
+
+from freecad_pcs.cad import geometry, sketch
+
+#: Relative size (of the loop) under which a coordinate counts as zero; also point merging.
+LOOP_TOLERANCE = 1e-9
+
+#: Loops of more points than this are not tested for self-intersection (cost O(n^2)).
+MAX_INTERSECTION_POINTS = 4000
+
+#: Smallest relative change of volume an added / cut feature must make to count as done.
+VOLUME_TOLERANCE = 1e-9
+
+#: Largest distance into u < 0 (relative to the loop) moved onto the axis of a revolve.
+AXIS_SNAP = 0.02
+
+_KINDS = {
+    ("extrude", "add"): ("PartDesign::Pad", "Pad"),
+    ("extrude", "cut"): ("PartDesign::Pocket", "Pocket"),
+    ("revolve", "add"): ("PartDesign::Revolution", "Revolution"),
+    ("revolve", "cut"): ("PartDesign::Groove", "Groove"),
+}
+
+
+class FeatureError(ValueError):
+    """A feature that cannot be built; the message says why."""
+
+
+# -- loops: what gets drawn, and whether OCC may see it -------------------------------------
+
+
+def loop_outline(loop: dict, arc_step: float = math.radians(5.0)) -> np.ndarray:
+    """Return the ``(n, 2)`` closed polyline a LOOP is drawn as (no repeated end point).
+
+    A circle primitive is sampled every ``arc_step``; a polygon primitive gives its segment
+    starts plus points along its arcs; otherwise the loop's ``points2d`` (deduplicated).
+    Raises ValueError (KeyError, TypeError) when the primitive is malformed.
+    """
+    prim = loop.get("primitive") or None
+    if prim and prim.get("type") == "circle":
+        c = np.asarray(prim["center2d"], dtype=np.float64).reshape(2)
+        r = float(prim["radius"])
+        if not (r > 0 and math.isfinite(r)):
+            raise ValueError(f"circle radius must be > 0, got {r}")
+        t = np.arange(int(math.ceil(2 * math.pi / arc_step))) * arc_step
+        return c + r * np.column_stack([np.cos(t), np.sin(t)])
+    if prim and prim.get("type") == "polygon":
+        out = []
+        for s in prim.get("segments") or []:
+            start = np.asarray(s["start"], dtype=np.float64).reshape(2)
+            out.append(start)
+            if s.get("type") == "arc":
+                center = np.asarray(s["center"], dtype=np.float64).reshape(2)
+                a0, a1, rev = geometry.arc_angles(center, start, s["end"], bool(s.get("ccw",
+                                                                                      True)))
+                r = float(np.linalg.norm(start - center))
+                k = max(2, int(math.ceil((a1 - a0) / arc_step)))
+                t = np.linspace(a0, a1, k + 1)[1:-1]
+                if rev:
+                    t = t[::-1]
+                out.extend(center + r * np.column_stack([np.cos(t), np.sin(t)]))
+        if len(out) < 2:
+            raise ValueError("polygon has no segments")
+        return geometry.dedupe(np.array(out), closed=True)
+    pts = loop.get("points2d")
+    if pts is None or len(pts) == 0:
+        return np.zeros((0, 2))
+    return geometry.dedupe(geometry.as_array(pts, 2), closed=True)
+
+
+def signed_area(p: np.ndarray) -> float:
+    """Shoelace area of the closed polyline ``p`` ((n, 2)); > 0 counter-clockwise."""
+    q = np.roll(p, -1, axis=0)
+    return 0.5 * float(np.sum(p[:, 0] * q[:, 1] - q[:, 0] * p[:, 1]))
+
+
+def _orient(p, q, r) -> np.ndarray:
+    """Twice the signed area of triangles ``p, q, r`` (broadcast over leading axes)."""
+    return ((q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1])
+            - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0]))
+
+
+def _crossings(a0, a1, b0, b1, eps: float) -> np.ndarray:
+    """``(len(a0), len(b0))`` bool: segment ``a0[i] a1[i]`` properly crosses ``b0[j] b1[j]``.
+
+    Orientations within ``eps`` of zero count as zero (touching is not crossing).
+    """
+    def sign(x):
+        return np.sign(np.where(np.abs(x) > eps, x, 0.0))
+
+    A0, A1 = a0[:, None, :], a1[:, None, :]
+    B0, B1 = b0[None, :, :], b1[None, :, :]
+    return ((sign(_orient(B0, B1, A0)) * sign(_orient(B0, B1, A1)) < 0)
+            & (sign(_orient(A0, A1, B0)) * sign(_orient(A0, A1, B1)) < 0))
+
+
+def self_intersects(p: np.ndarray, chunk: int = 256) -> bool:
+    """True if two non-adjacent edges of the closed polyline ``p`` ((n, 2)) cross."""
+    n = len(p)
+    if n < 4:
+        return False
+    size = float(np.linalg.norm(np.ptp(p, axis=0)))
+    eps = 1e-12 * size * size
+    a0, a1 = p, np.roll(p, -1, axis=0)
+    idx = np.arange(n)
+    for s in range(0, n, chunk):
+        hit = _crossings(a0[s:s + chunk], a1[s:s + chunk], a0, a1, eps)
+        i = idx[s:s + chunk, None]
+        gap = np.abs(i - idx[None, :])
+        hit &= (gap > 1) & (gap < n - 1)
+        if hit.any():
+            return True
+    return False
+
+
+def loops_cross(p: np.ndarray, q: np.ndarray, chunk: int = 256) -> bool:
+    """True if an edge of closed polyline ``p`` crosses an edge of ``q``."""
+    lo = np.maximum(p.min(axis=0), q.min(axis=0))
+    hi = np.minimum(p.max(axis=0), q.max(axis=0))
+    if np.any(lo > hi):
+        return False
+    size = float(np.linalg.norm(np.ptp(np.vstack([p, q]), axis=0)))
+    eps = 1e-12 * size * size
+    p1, q1 = np.roll(p, -1, axis=0), np.roll(q, -1, axis=0)
+    for s in range(0, len(p), chunk):
+        if _crossings(p[s:s + chunk], p1[s:s + chunk], q, q1, eps).any():
+            return True
+    return False
+
+
+def check_loop(p: np.ndarray) -> str | None:
+    """Return why the closed polyline ``p`` ((n, 2)) cannot be a face boundary, or None."""
+    if len(p) < 3:
+        return f"fewer than 3 distinct points ({len(p)})"
+    if not np.all(np.isfinite(p)):
+        return "non-finite coordinates"
+    size = float(np.linalg.norm(np.ptp(p, axis=0)))
+    if not size > 0:
+        return "all points coincide"
+    edges = np.linalg.norm(np.roll(p, -1, axis=0) - p, axis=1)
+    if edges.min() <= LOOP_TOLERANCE * size:
+        return "a zero-length edge"
+    if len(p) <= MAX_INTERSECTION_POINTS and self_intersects(p):
+        return "self-intersecting"
+    if abs(signed_area(p)) <= 1e-8 * size * size:
+        return "zero area"
+    return None
+
+
+def _same_loop(p: np.ndarray, q: np.ndarray, tol: float) -> bool:
+    """True if two closed polylines enclose the same place (same bounds, area, centroid)."""
+    if np.abs(p.min(axis=0) - q.min(axis=0)).max() > tol:
+        return False
+    if np.abs(p.max(axis=0) - q.max(axis=0)).max() > tol:
+        return False
+    size = float(np.linalg.norm(np.ptp(p, axis=0)))
+    return abs(abs(signed_area(p)) - abs(signed_area(q))) <= tol * size
+
+
+def clean_loops(feature: dict) -> tuple[list[dict], list[str]]:
+    """Return ``(loops to draw, warnings)`` of a FEATURE: invalid loops left out.
+
+    A loop is left out when its outline (:func:`loop_outline`) fails :func:`check_loop`, when
+    it repeats an earlier loop (two equal loops would cancel under the even-odd rule) or
+    crosses one, and (revolve) when it reaches into ``u < 0``; a primitive-less revolve loop
+    within :data:`AXIS_SNAP` of the axis is moved onto it, and a primitive that is malformed
+    or crosses the axis falls back to the loop's points.
+    """
+    kept, outlines, warnings = [], [], []
+    revolve = feature.get("type") == "revolve"
+    for k, loop in enumerate(feature.get("loops") or []):
+        if not isinstance(loop, dict):
+            warnings.append(f"loop {k}: not a dict")
+            continue
+        try:
+            outline = loop_outline(loop)
+        except (ValueError, KeyError, TypeError, IndexError) as exc:
+            warnings.append(f"loop {k}: primitive unusable ({exc}); using its points")
+            loop = {**loop, "primitive": None}
+            try:
+                outline = loop_outline(loop)
+            except (ValueError, TypeError) as exc2:
+                warnings.append(f"loop {k}: {exc2}")
+                continue
+        if revolve and len(outline):
+            size = float(np.linalg.norm(np.ptp(outline, axis=0)))
+            if outline[:, 0].min() < -LOOP_TOLERANCE * size and loop.get("primitive"):
+                warnings.append(f"loop {k}: primitive crosses the axis; using its points")
+                loop = {**loop, "primitive": None}
+                outline = loop_outline(loop)
+            if len(outline) and outline[:, 0].min() < 0:
+                if outline[:, 0].min() < -AXIS_SNAP * size:
+                    warnings.append(f"loop {k}: crosses the revolve axis (u < 0)")
+                    continue
+                outline = geometry.dedupe(np.column_stack(
+                    [np.maximum(outline[:, 0], 0.0), outline[:, 1]]), closed=True)
+                loop = {**loop, "points2d": outline.tolist(), "primitive": None}
+        why = check_loop(outline)
+        if why is not None:
+            warnings.append(f"loop {k}: {why}")
+            continue
+        size = float(np.linalg.norm(np.ptp(outline, axis=0)))
+        clash = None
+        for j, other in outlines:
+            if _same_loop(outline, other, 1e-6 * size):
+                clash = f"repeats loop {j}"
+            elif loops_cross(outline, other):
+                clash = f"crosses loop {j}"
+            if clash:
+                break
+        if clash:
+            warnings.append(f"loop {k}: {clash}")
+            continue
+        kept.append(loop)
+        outlines.append((k, outline))
+    return kept, warnings
+
+
+def check_feature(feature) -> None:
+    """Raise :class:`FeatureError` unless ``feature`` is a buildable FEATURE dict."""
+    if not isinstance(feature, dict):
+        raise FeatureError(f"feature is not a dict: {feature!r}")
+    kind, role = feature.get("type"), feature.get("role")
+    if (kind, role) not in _KINDS:
+        raise FeatureError(f"unknown type/role {kind!r}/{role!r}")
+    plane = feature.get("plane")
+    if not isinstance(plane, dict):
+        raise FeatureError("feature has no plane")
+    try:
+        geometry.plane_frame(plane)
+    except (ValueError, TypeError) as exc:
+        raise FeatureError(f"bad plane: {exc}") from exc
+    if kind == "extrude":
+        length = _number(feature.get("length"))
+        if not (length > 0 and math.isfinite(length)):
+            raise FeatureError(f"extrude length must be > 0, got {feature.get('length')!r}")
+    else:
+        angle = _number(feature.get("angle", 360.0))
+        if not (0 < angle <= 360.0 + 1e-9):
+            raise FeatureError(f"revolve angle must be in (0, 360], got {angle!r}")
+
+
+def _number(x) -> float:
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return float("nan")
+
+
+# -- the sketch -----------------------------------------------------------------------------
+
+
+def make_feature_sketch(doc, feature: dict, loops: list[dict], container=None,
+                        complete: bool = True):
+    """Create ``Sketch <name>`` on the feature's plane with all ``loops``; return it and info.
+
+    Parameters
+    ----------
+    doc : FreeCAD document
+    feature : dict
+        FEATURE (``plane``, ``name``).
+    loops : list of dict
+        Loops already checked (:func:`clean_loops`).
+    container : PartDesign::Body or None
+        Where the sketch goes (``container.newObject``); None: the document.
+    complete : bool
+        Constrain fully where the solver allows (see :func:`sketch.add_loop`).
+
+    Returns
+    -------
+    (sketch, dict)
+        ``{"drawn": [kind per loop], "solve": code, "fully_constrained": bool or None}``.
+    """
+    name = str(feature.get("name") or f"Feature {feature.get('id', '')}").strip()
+    if container is not None:
+        sk = container.newObject("Sketcher::SketchObject", "Sketch")
+    else:
+        sk = doc.addObject("Sketcher::SketchObject", "Sketch")
+    sk.Label = f"Sketch {name}"
+    sk.Placement = geometry.plane_placement(feature["plane"])
+    drawn, circles = [], []
+    for loop in loops:
+        drawn.append(sketch.add_loop(sk, loop, complete=complete, circles=circles))
+    info = {"drawn": drawn, **sketch.sketch_status(sk)}
+    sk.addProperty("App::PropertyString", "PcsProfile", "PCS",
+                   "What the loops were drawn as (freecad-pcs)")
+    sk.PcsProfile = ", ".join(drawn)
+    sk.setEditorMode("PcsProfile", 1)
+    return sk, info
+
+
+# -- checks after recompute -----------------------------------------------------------------
+
+
+def _solid_volume(shape) -> float:
+    return float(sum(s.Volume for s in shape.Solids))
+
+
+def _result_error(obj, before: float, role: str, single: bool) -> str | None:
+    """Why ``obj`` did not recompute to a good solid (volume changed by ``role``), or None."""
+    if not obj.isValid():
+        status = obj.getStatusString() if hasattr(obj, "getStatusString") else "invalid"
+        return f"recompute failed: {status}"
+    try:
+        shape = obj.Shape
+        if shape.isNull():
+            return "empty shape"
+        if not shape.isValid():
+            return "invalid shape"
+        if not shape.Solids:
+            return "no solid"
+        if single and len(shape.Solids) != 1:
+            return f"{len(shape.Solids)} solids"
+        if any(s.Volume <= 0 for s in shape.Solids):
+            return "a solid of volume <= 0 (inside out)"
+        after = _solid_volume(shape)
+    except (RuntimeError, Part.OCCError) as exc:
+        return f"shape error: {exc}"
+    tol = VOLUME_TOLERANCE * max(before, after)
+    if role == "add" and not after > before + tol:
+        return "adds no volume"
+    if role == "cut" and not after < before - tol:
+        return "removes no volume"
+    return None
+
+
+def _on_plus_side(shape, plane: dict) -> bool | None:
+    """True if ``shape`` lies on the ``+normal`` side of ``plane`` (None: cannot tell)."""
+    try:
+        if shape is None or shape.isNull():
+            return None
+        c = shape.BoundBox.Center
+    except (RuntimeError, Part.OCCError):
+        return None
+    origin, _, _, normal = geometry.plane_frame(plane)
+    return float((np.array([c.x, c.y, c.z]) - origin) @ normal) > 0
+
+
+def _recompute(doc) -> None:
+    doc.recompute()
+
+
+def _remove(doc, objs, body=None) -> None:
+    for obj in objs:
+        if obj is None:
+            continue
+        try:
+            name = obj.Name
+        except (RuntimeError, ReferenceError):
+            continue  # already deleted
+        try:
+            if body is not None and obj in body.Group:
+                body.removeObject(obj)
+            doc.removeObject(name)
+        except Exception:  # noqa: BLE001 - already gone
+            pass
+
+
+# -- mode "body" ----------------------------------------------------------------------------
+
+
+def _body_feature(doc, body, feature, loops, entry, volume, tip):
+    """Build one feature in ``body``; return the body's volume after it (entry filled)."""
+    kind, role = feature["type"], feature["role"]
+    type_id, base = _KINDS[(kind, role)]
+    sk, info = make_feature_sketch(doc, feature, loops, container=body)
+    entry.update(sketch=sk, **info)
+    obj = body.newObject(type_id, base)
+    entry["object"] = obj
+    obj.Label = entry["name"]
+    obj.Profile = sk
+    if kind == "extrude":
+        obj.Type = "Length"
+        obj.Length = float(feature["length"])
+        obj.Reversed = role == "cut"  # a Pocket cuts against its sketch's normal by default
+    else:
+        obj.ReferenceAxis = (sk, ["V_Axis"])
+        obj.Angle = float(feature.get("angle", 360.0))
+    _recompute(doc)
+    if kind == "extrude" and obj.isValid():
+        side = _on_plus_side(getattr(obj, "AddSubShape", None), feature["plane"])
+        if side is False:
+            obj.Reversed = not obj.Reversed
+            _recompute(doc)
+    error = _result_error(obj, volume, role, single=True)
+    if error is None:
+        sk.Visibility = False
+        entry["ok"] = True
+        return _solid_volume(obj.Shape)
+    _remove(doc, [obj, sk], body)
+    entry.update(object=None, sketch=None, error=error)
+    body.Tip = tip
+    _recompute(doc)
+    return volume
+
+
+def _build_body(doc, label, entries):
+    body = doc.addObject("PartDesign::Body", "Body")
+    body.Label = label
+    volume, tip = 0.0, None
+    for feature, entry, loops in entries:
+        if loops is None:
+            continue
+        try:
+            volume = _body_feature(doc, body, feature, loops, entry, volume, tip)
+        except Exception as exc:  # noqa: BLE001 - one feature failing must not stop the rest
+            _remove(doc, [entry.get("object"), entry.get("sketch")], body)
+            entry.update(object=None, sketch=None, ok=False, error=f"{type(exc).__name__}: {exc}")
+            body.Tip = tip
+            _recompute(doc)
+        if entry["ok"]:
+            tip = entry["object"]
+    return body
+
+
+# -- mode "part" ----------------------------------------------------------------------------
+
+
+def _part_tool(doc, feature, loops, entry):
+    sk, info = make_feature_sketch(doc, feature, loops)
+    entry.update(sketch=sk, **info)
+    origin, _, ydir, normal = geometry.plane_frame(feature["plane"])
+    if feature["type"] == "extrude":
+        tool = doc.addObject("Part::Extrusion", "Extrude")
+        tool.Base = sk
+        tool.DirMode = "Custom"
+        tool.Dir = geometry.vec(normal)
+        tool.LengthFwd = float(feature["length"])
+        tool.LengthRev = 0.0
+        tool.Symmetric = False
+    else:
+        tool = doc.addObject("Part::Revolution", "Revolve")
+        tool.Source = sk
+        tool.Base = geometry.vec(origin)
+        tool.Axis = geometry.vec(ydir)
+        tool.Angle = float(feature.get("angle", 360.0))
+    tool.Solid = True
+    if hasattr(tool, "FaceMakerClass"):
+        tool.FaceMakerClass = "Part::FaceMakerBullseye"
+    tool.Label = entry["name"]
+    entry["tool"] = tool
+    return sk, tool
+
+
+def _part_feature(doc, feature, loops, entry, current, volume):
+    """Build one feature as a Part tool and its boolean; return ``(current, volume)``."""
+    role = feature["role"]
+    sk, tool = _part_tool(doc, feature, loops, entry)
+    made = [tool, sk]
+    if current is None:
+        if role == "cut":
+            _remove(doc, made)
+            entry.update(sketch=None, tool=None, error="nothing to cut from yet")
+            return current, volume
+        result = tool
+    else:
+        result = doc.addObject("Part::Fuse" if role == "add" else "Part::Cut",
+                               "Fuse" if role == "add" else "Cut")
+        made.insert(0, result)
+        result.Base = current
+        result.Tool = tool
+        if hasattr(result, "Refine"):
+            result.Refine = True
+        result.Label = f"{'Fuse' if role == 'add' else 'Cut'} {entry['name']}"
+    _recompute(doc)
+    error = _result_error(tool, 0.0, "add", single=False)
+    if error is not None:
+        error = f"tool: {error}"
+    else:
+        error = _result_error(result, volume, role, single=False)
+    if error is None:
+        entry.update(object=result, ok=True)
+        for obj in (sk, tool, current):
+            if obj is not None and obj is not result:
+                obj.Visibility = False
+        return result, _solid_volume(result.Shape)
+    _remove(doc, made)
+    entry.update(sketch=None, tool=None, object=None, error=error)
+    if current is not None:
+        current.Visibility = True
+    _recompute(doc)
+    return current, volume
+
+
+def _build_part(doc, label, entries):
+    current, volume = None, 0.0
+    for feature, entry, loops in entries:
+        if loops is None:
+            continue
+        try:
+            current, volume = _part_feature(doc, feature, loops, entry, current, volume)
+        except Exception as exc:  # noqa: BLE001 - one feature failing must not stop the rest
+            _remove(doc, [entry.get("object"), entry.get("tool"), entry.get("sketch")])
+            entry.update(object=None, sketch=None, tool=None, ok=False,
+                         error=f"{type(exc).__name__}: {exc}")
+            _recompute(doc)
+    if current is not None and current.Label != label:
+        if current.TypeId in ("Part::Fuse", "Part::Cut"):
+            current.Label = label
+    return current
+
+
+# -- the model ------------------------------------------------------------------------------
+
+
+def build_model(doc, model: dict, mode: str = "body", name: str = "PcsPart") -> dict:
+    """Build a MODEL (version 1) into ``doc``; return what was made.
+
+    Parameters
+    ----------
+    doc : FreeCAD document
+    model : dict
+        ``{"version": 1, "bodies": [{"id", "features": [FEATURE, ...]}, ...]}``.
+    mode : {"body", "part"}
+        PartDesign Bodies (default) or Part-workbench features with booleans.
+    name : str
+        Label of the result of each body (``name`` alone for one body, ``name <id>`` else).
+
+    Returns
+    -------
+    dict
+        ``{"bodies": [one object per body: the PartDesign::Body, or the last Part result
+        (None when nothing of that body was built)], "features": [{"id", "name", "body",
+        "object", "sketch", "ok", "error", "drawn", "solve", "fully_constrained",
+        "warnings"}], "shape": Part.Compound of the bodies' solids}``. A feature left out
+        has ``ok`` False, ``object``/``sketch`` None and its reason in ``error``.
+
+    Raises
+    ------
+    ValueError
+        ``mode`` is unknown or ``model`` has no list of bodies.
+    """
+    if mode not in ("body", "part"):
+        raise ValueError(f"mode must be 'body' or 'part', got {mode!r}")
+    if not isinstance(model, dict) or not isinstance(model.get("bodies"), list):
+        raise ValueError(f"model must be a dict with a list of bodies, got {type(model)}")
+    bodies, features, solids = [], [], []
+    n_bodies = len(model["bodies"])
+    for bi, bdata in enumerate(model["bodies"]):
+        bid = bdata.get("id", bi) if isinstance(bdata, dict) else bi
+        label = name if n_bodies == 1 else f"{name} {bid}"
+        feats = (bdata.get("features") if isinstance(bdata, dict) else None) or []
+        entries = [_prepare(feature, k, bid) for k, feature in enumerate(feats)]
+        features.extend(e for _, e, _ in entries)
+        if mode == "body":
+            result = _build_body(doc, label, entries)
+        else:
+            result = _build_part(doc, label, entries)
+        bodies.append(result)
+        for _, entry, _ in entries:
+            if entry["error"]:
+                FreeCAD.Console.PrintWarning(
+                    f"PCS model: body {bid}: {entry['name']}: {entry['error']}; left out\n")
+        if result is not None:
+            try:
+                if not result.Shape.isNull():
+                    solids.extend(result.Shape.Solids)
+            except (RuntimeError, Part.OCCError):
+                pass
+    for entry in features:
+        entry.pop("tool", None)
+    return {"bodies": bodies, "features": features, "shape": Part.Compound(solids)}
+
+
+def _prepare(feature, index: int, bid):
+    """``(feature, entry, loops or None)``: the feature checked, its loops cleaned."""
+    fname = (feature.get("name") if isinstance(feature, dict) else None) or f"Feature {index}"
+    entry = {"id": feature.get("id", index) if isinstance(feature, dict) else index,
+             "name": str(fname), "body": bid, "object": None, "sketch": None, "ok": False,
+             "error": None, "drawn": [], "solve": None, "fully_constrained": None,
+             "warnings": []}
+    try:
+        check_feature(feature)
+    except FeatureError as exc:
+        entry["error"] = str(exc)
+        return feature, entry, None
+    loops, warnings = clean_loops(feature)
+    entry["warnings"] = warnings
+    for w in warnings:
+        FreeCAD.Console.PrintWarning(f"PCS model: {entry['name']}: {w}; left out\n")
+    if not loops:
+        entry["error"] = "no valid loop" + (f" ({'; '.join(warnings)})" if warnings else "")
+        return feature, entry, None
+    return feature, entry, loops

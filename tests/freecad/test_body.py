@@ -1,0 +1,363 @@
+"""MODEL blocks built as PartDesign Bodies (and as Part features): volumes, redesign, checks.
+
+The MODEL dicts are written by hand in the layout of the engine's compose stage (version 1):
+a plate (a Pad of an outline with two holes in one sketch, then a Pocket from the top), a cup
+(a Revolution of an (r, z) polygon, then a Groove), each at scale 1, 1e-3 (metres) and 1e3;
+volumes are compared with the analytic values.
+"""
+
+import math
+import os
+import tempfile
+
+import FreeCAD
+import numpy as np
+from pcs_testing import DocumentTestCase
+
+from freecad_pcs.cad import body
+
+# -- hand-made MODEL data -------------------------------------------------------------------
+
+PLATE = {"W": 120.0, "H": 80.0, "T": 10.0, "r": 5.0, "holes": [(20.0, 20.0), (100.0, 20.0)],
+         "pocket": (40.0, 40.0, 40.0, 30.0), "depth": 4.0}
+
+
+def plane(origin=(0, 0, 0), normal=(0, 0, 1), xdir=(1, 0, 0), s=1.0):
+    return {"origin": [s * float(x) for x in origin], "normal": list(map(float, normal)),
+            "xdir": list(map(float, xdir))}
+
+
+def rect_loop(x0, y0, w, h):
+    c = [(x0, y0), (x0 + w, y0), (x0 + w, y0 + h), (x0, y0 + h)]
+    segs = [{"type": "line", "start": list(c[i]), "end": list(c[(i + 1) % 4])} for i in range(4)]
+    return {"points2d": [list(p) for p in c],
+            "primitive": {"type": "polygon", "segments": segs, "name": "rectangle",
+                          "width": float(w), "height": float(h)}}
+
+
+def circle_loop(center, r, n=48):
+    t = np.arange(n) * 2 * np.pi / n
+    pts = np.column_stack([center[0] + r * np.cos(t), center[1] + r * np.sin(t)])
+    return {"points2d": pts.tolist(),
+            "primitive": {"type": "circle", "center2d": [float(x) for x in center],
+                          "radius": float(r)}}
+
+
+def poly_loop(points):
+    return {"points2d": [list(map(float, p)) for p in points], "primitive": None}
+
+
+def extrude(fid, name, role, pl, loops, length):
+    return {"id": fid, "name": name, "type": "extrude", "role": role, "plane": pl,
+            "loops": loops, "length": float(length), "gain": 0.1, "source": "test"}
+
+
+def revolve(fid, name, role, pl, loops, angle=360.0):
+    return {"id": fid, "name": name, "type": "revolve", "role": role, "plane": pl,
+            "loops": loops, "angle": float(angle), "gain": 0.1, "source": "test"}
+
+
+def model_of(*features_per_body):
+    return {"version": 1, "iou": 0.9,
+            "bodies": [{"id": k, "features": list(f), "iou": 0.9}
+                       for k, f in enumerate(features_per_body)]}
+
+
+def plate_features(s=1.0, p=PLATE):
+    W, H, T, r = (s * p[k] for k in ("W", "H", "T", "r"))
+    loops = [rect_loop(0.0, 0.0, W, H)] + [circle_loop((s * x, s * y), r) for x, y in p["holes"]]
+    base = extrude(0, "Pad base", "add", plane(s=s), loops, T)
+    px, py, pw, ph = (s * v for v in p["pocket"])
+    # from the top face into the plate: normal -z, so the sketch's v axis is -y
+    top = plane((0, 0, p["T"]), (0, 0, -1), (1, 0, 0), s=s)
+    pocket = extrude(1, "Pocket top", "cut", top, [rect_loop(px, -py - ph, pw, ph)],
+                     s * p["depth"])
+    return [base, pocket]
+
+
+def plate_volume(s=1.0, p=PLATE, W=None, r=None, T=None, depth=None):
+    W = p["W"] if W is None else W
+    r = p["r"] if r is None else r
+    T = p["T"] if T is None else T
+    depth = p["depth"] if depth is None else depth
+    v = W * p["H"] * T - len(p["holes"]) * math.pi * r * r * T
+    v -= p["pocket"][2] * p["pocket"][3] * depth
+    return v * s ** 3
+
+
+CUP = [(0, 0), (30, 0), (30, 50), (25, 50), (25, 5), (0, 5)]  # (r, z): a cup, wall and floor 5
+GROOVE = (28.0, 20.0, 4.0, 10.0)  # u0, v0, du, dv: a ring groove round the outside
+
+
+def cup_features(s=1.0):
+    pl = plane((0, 0, 0), (0, -1, 0), (1, 0, 0), s=s)  # sketch x = model x, sketch y = model z
+    base = revolve(0, "Revolution cup", "add", pl, [poly_loop([(s * u, s * v) for u, v in CUP])])
+    u0, v0, du, dv = (s * x for x in GROOVE)
+    groove = revolve(1, "Groove ring", "cut", pl, [rect_loop(u0, v0, du, dv)])
+    return [base, groove]
+
+
+def cup_volume(s=1.0):
+    v = math.pi * (30 ** 2 * 50 - 25 ** 2 * 45)
+    v -= math.pi * (30 ** 2 - GROOVE[0] ** 2) * GROOVE[3]
+    return v * s ** 3
+
+
+BOW_TIE = [(60, 50), (70, 60), (70, 50), (60, 60)]
+
+
+# -- checks ---------------------------------------------------------------------------------
+
+
+class ModelCase(DocumentTestCase):
+    def assertVolume(self, shape, expected, rel=1e-6):
+        self.assertFalse(shape.isNull())
+        self.assertTrue(shape.isValid())
+        self.assertTrue(shape.Solids)
+        volume = sum(s.Volume for s in shape.Solids)
+        self.assertLess(abs(volume - expected) / expected, rel,
+                        f"volume {volume:.9g}, expected {expected:.9g}")
+
+    def assertBodyGood(self, result, n_features):
+        bodies = result["bodies"]
+        self.assertEqual(len(bodies), 1)
+        b = bodies[0]
+        self.assertEqual(b.TypeId, "PartDesign::Body")
+        self.assertTrue(b.Shape.isValid())
+        self.assertEqual(len(b.Shape.Solids), 1)
+        feats = result["features"]
+        self.assertEqual(len(feats), n_features)
+        good = [f for f in feats if f["ok"]]
+        self.assertIs(b.Tip, good[-1]["object"])
+        for f in good:
+            self.assertIsNone(f["error"])
+            self.assertIn(f["object"], b.Group)
+            self.assertIn(f["sketch"], b.Group)
+            self.assertEqual(f["object"].Label, f["name"])
+            self.assertEqual(f["sketch"].Label, f"Sketch {f['name']}")
+            self.assertEqual(f["solve"], 0)
+        return b
+
+    def build(self, features, mode="body", fresh=False):
+        """Build a one-body model; ``fresh``: in a new document (labels are unique per one)."""
+        if fresh:
+            FreeCAD.closeDocument(self.doc.Name)
+            self.setUp()
+        return body.build_model(self.doc, model_of(features), mode=mode)
+
+
+# -- the tests ------------------------------------------------------------------------------
+
+
+class TestLoopChecks(ModelCase):
+    def test_check_loop(self):
+        square = np.array([(0, 0), (1, 0), (1, 1), (0, 1)], dtype=float)
+        self.assertIsNone(body.check_loop(square))
+        self.assertIn("self-intersecting", body.check_loop(np.array(BOW_TIE, dtype=float)))
+        self.assertIn("zero area", body.check_loop(np.array([(0, 0), (1, 0), (2, 0)], float)))
+        self.assertIn("fewer", body.check_loop(square[:2]))
+        for s in (1e-3, 1e3):  # relative tolerances
+            self.assertIsNone(body.check_loop(square * s))
+            self.assertIsNotNone(body.check_loop(np.array(BOW_TIE, dtype=float) * s))
+
+    def test_clean_loops_drops_repeated_and_crossing_loops(self):
+        loops = [rect_loop(0, 0, 10, 10), rect_loop(0, 0, 10, 10), rect_loop(5, 5, 10, 10),
+                 circle_loop((5, 5), 2), poly_loop([(0, 0), (1, 1)])]
+        kept, warnings = body.clean_loops(extrude(0, "Pad", "add", plane(), loops, 1.0))
+        self.assertEqual(len(kept), 2)
+        self.assertEqual(len(warnings), 3)
+        text = " ".join(warnings)
+        for word in ("repeats loop 0", "crosses loop 0", "fewer"):
+            self.assertIn(word, text)
+
+
+class TestPlate(ModelCase):
+    def test_plate_pad_with_holes_and_pocket(self):
+        out = self.build(plate_features())
+        b = self.assertBodyGood(out, 2)
+        pad, pocket = (f["object"] for f in out["features"])
+        self.assertEqual(pad.TypeId, "PartDesign::Pad")
+        self.assertEqual(pocket.TypeId, "PartDesign::Pocket")
+        self.assertVolume(b.Shape, plate_volume())
+        self.assertVolume(out["shape"], plate_volume())
+        # the pocket opens the top face: its floor is at T - depth
+        bb = pocket.AddSubShape.BoundBox
+        self.assertAlmostEqual(bb.ZMax, PLATE["T"], places=6)
+        self.assertAlmostEqual(bb.ZMin, PLATE["T"] - PLATE["depth"], places=6)
+        sk = out["features"][0]["sketch"]
+        self.assertEqual(out["features"][0]["drawn"], ["rectangle", "circle", "circle"])
+        names = {c.Name for c in sk.Constraints}
+        self.assertTrue({"Width", "Height", "Radius"} <= names, names)
+        self.assertIn("Equal", [c.Type for c in sk.Constraints])  # equal holes, one value
+        for f in out["features"]:
+            self.assertTrue(f["fully_constrained"], f["name"])
+            self.assertTrue(f["sketch"].FullyConstrained)
+
+    def test_scales(self):
+        for s in (1e-3, 1e3):
+            with self.subTest(scale=s):
+                out = self.build(plate_features(s), fresh=True)
+                b = self.assertBodyGood(out, 2)
+                self.assertVolume(b.Shape, plate_volume(s))
+                self.assertTrue(all(f["fully_constrained"] for f in out["features"]))
+
+    def test_redesign(self):
+        out = self.build(plate_features())
+        b = out["bodies"][0]
+        pad_entry, pocket_entry = out["features"]
+        sk = pad_entry["sketch"]
+        sk.setDatum("Radius", FreeCAD.Units.Quantity(6.0, FreeCAD.Units.Length))
+        self.doc.recompute()
+        self.assertEqual(sk.solve(), 0)
+        self.assertVolume(b.Shape, plate_volume(r=6.0))  # both holes: they are Equal
+        sk.setDatum("Width", FreeCAD.Units.Quantity(140.0, FreeCAD.Units.Length))
+        self.doc.recompute()
+        self.assertVolume(b.Shape, plate_volume(r=6.0, W=140.0))
+        pocket_entry["object"].Length = 6.0
+        self.doc.recompute()
+        self.assertVolume(b.Shape, plate_volume(r=6.0, W=140.0, depth=6.0))
+        pad_entry["object"].Length = 12.0  # the pocket's sketch stays on z = 10
+        self.doc.recompute()
+        self.assertTrue(b.Shape.isValid())
+        self.assertVolume(b.Shape, plate_volume(r=6.0, W=140.0, depth=6.0, T=12.0))
+
+    def test_invalid_loop_and_zero_length_feature_are_left_out(self):
+        feats = plate_features()
+        feats[0]["loops"].append(poly_loop(BOW_TIE))
+        zero = extrude(5, "Pad zero", "add", plane((0, 0, 10)), [rect_loop(0, 0, 5, 5)], 0.0)
+        outside = extrude(6, "Pocket outside", "cut", plane((500, 0, 0)),
+                          [rect_loop(0, 0, 5, 5)], 3.0)
+        boss = extrude(7, "Pad boss", "add", plane((0, 0, 10)), [circle_loop((60, 20), 8)], 5.0)
+        out = self.build([feats[0], zero, feats[1], outside, boss])
+        b = self.assertBodyGood(out, 5)
+        ok = {f["name"]: f for f in out["features"]}
+        self.assertTrue(ok["Pad base"]["ok"])
+        self.assertTrue(any("self-intersecting" in w for w in ok["Pad base"]["warnings"]))
+        self.assertEqual(ok["Pad base"]["drawn"], ["rectangle", "circle", "circle"])
+        self.assertFalse(ok["Pad zero"]["ok"])
+        self.assertIn("length", ok["Pad zero"]["error"])
+        self.assertFalse(ok["Pocket outside"]["ok"])
+        self.assertIsNotNone(ok["Pocket outside"]["error"])
+        self.assertIsNone(ok["Pocket outside"]["object"])
+        self.assertTrue(ok["Pocket top"]["ok"])
+        self.assertTrue(ok["Pad boss"]["ok"])
+        self.assertEqual([o.Label for o in b.Group if o.TypeId.startswith("PartDesign::P")],
+                         ["Pad base", "Pocket top", "Pad boss"])
+        self.assertVolume(b.Shape, plate_volume() + math.pi * 64 * 5)
+        self.assertIs(b.Tip, ok["Pad boss"]["object"])
+
+    def test_failing_last_feature_keeps_tip(self):
+        feats = plate_features()
+        outside = extrude(6, "Pocket outside", "cut", plane((500, 0, 0)),
+                          [rect_loop(0, 0, 5, 5)], 3.0)
+        out = self.build(feats + [outside])
+        b = self.assertBodyGood(out, 3)
+        self.assertIs(b.Tip, out["features"][1]["object"])
+        self.assertVolume(b.Shape, plate_volume())
+
+    def test_part_mode_same_volume(self):
+        out_body = self.build(plate_features())
+        v_body = out_body["bodies"][0].Shape.Volume
+        out_part = self.build(plate_features(), mode="part", fresh=True)
+        part = out_part["bodies"][0]
+        self.assertEqual(part.TypeId, "Part::Cut")
+        self.assertEqual(part.Label, "PcsPart")
+        self.assertTrue(all(f["ok"] for f in out_part["features"]))
+        self.assertVolume(part.Shape, v_body, 1e-9)
+        self.assertVolume(out_part["shape"], plate_volume())
+
+    def test_save_and_reopen(self):
+        out = self.build(plate_features())
+        names = {f["name"]: (f["object"].Name, f["sketch"].Name) for f in out["features"]}
+        body_name = out["bodies"][0].Name
+        folder = tempfile.mkdtemp(prefix="pcs-body-")
+        path = os.path.join(folder, "plate.FCStd")
+        self.doc.saveAs(path)
+        FreeCAD.closeDocument(self.doc.Name)
+        self.doc = FreeCAD.openDocument(path)
+        self.doc.recompute()
+        b = self.doc.getObject(body_name)
+        self.assertTrue(b.Shape.isValid())
+        self.assertVolume(b.Shape, plate_volume())
+        pad = self.doc.getObject(names["Pad base"][0])
+        sk = self.doc.getObject(names["Pad base"][1])
+        self.assertEqual(pad.Label, "Pad base")
+        self.assertIs(b.Tip, self.doc.getObject(names["Pocket top"][0]))
+        sk.setDatum("Radius", 4.0)
+        self.doc.recompute()
+        self.assertVolume(b.Shape, plate_volume(r=4.0))
+        os.remove(path)
+        os.rmdir(folder)
+
+
+class TestRevolve(ModelCase):
+    def test_cup_revolution_and_groove(self):
+        out = self.build(cup_features())
+        b = self.assertBodyGood(out, 2)
+        rev, groove = (f["object"] for f in out["features"])
+        self.assertEqual(rev.TypeId, "PartDesign::Revolution")
+        self.assertEqual(groove.TypeId, "PartDesign::Groove")
+        self.assertAlmostEqual(rev.Angle.Value if hasattr(rev.Angle, "Value") else rev.Angle,
+                               360.0)
+        self.assertVolume(b.Shape, cup_volume())
+        self.assertEqual(out["features"][0]["drawn"], ["polyline"])
+        self.assertTrue(all(f["fully_constrained"] for f in out["features"]))
+        bb = b.Shape.BoundBox  # the axis is model z
+        self.assertAlmostEqual(bb.ZMax, 50.0, places=6)
+        self.assertAlmostEqual(bb.XMax, 30.0, places=6)
+
+    def test_cup_scales_and_part_mode(self):
+        for s in (1e-3, 1.0, 1e3):
+            for mode in ("body", "part"):
+                with self.subTest(scale=s, mode=mode):
+                    out = self.build(cup_features(s), mode=mode, fresh=True)
+                    self.assertTrue(all(f["ok"] for f in out["features"]), out["features"])
+                    self.assertVolume(out["shape"], cup_volume(s))
+
+    def test_redesign_groove(self):
+        out = self.build(cup_features())
+        sk = out["features"][1]["sketch"]
+        names = {c.Name for c in sk.Constraints}
+        self.assertTrue({"Width", "Height"} <= names, names)
+        # the groove rectangle: first side along u (its depth), second along v (its height)
+        sk.setDatum("Height", 12.0)
+        self.doc.recompute()
+        b = out["bodies"][0]
+        expected = cup_volume() - math.pi * (30 ** 2 - GROOVE[0] ** 2) * 2.0
+        self.assertVolume(b.Shape, expected)
+
+
+class TestOther(ModelCase):
+    def test_bspline_loop_and_two_bodies(self):
+        t = np.arange(72) * 2 * np.pi / 72
+        ellipse = np.column_stack([20 * np.cos(t), 10 * np.sin(t)])
+        first = [extrude(0, "Pad ellipse", "add", plane(), [poly_loop(ellipse)], 5.0)]
+        second = [extrude(0, "Pad block", "add", plane((100, 0, 0)), [rect_loop(0, 0, 4, 3)],
+                          2.0)]
+        out = body.build_model(self.doc, model_of(first, second), name="Part")
+        self.assertEqual([b.Label for b in out["bodies"]], ["Part 0", "Part 1"])
+        self.assertEqual(out["features"][0]["drawn"], ["bspline-interpolated"])
+        self.assertTrue(all(f["fully_constrained"] for f in out["features"]))
+        v = out["bodies"][0].Shape.Volume
+        # OCC integrates the volume of B-spline faces only to about 1 %
+        self.assertLess(abs(v - math.pi * 20 * 10 * 5) / v, 0.01)
+        self.assertEqual(len(out["shape"].Solids), 2)
+
+    def test_fully_constrained_share(self):
+        feats = plate_features() + [
+            extrude(3, "Pad tab", "add", plane((0, 0, 10)),
+                    [poly_loop([(0, 0), (30, 0), (30, 10), (10, 25), (0, 25)])], 3.0)]
+        out = self.build(feats)
+        self.assertTrue(all(f["ok"] for f in out["features"]))
+        self.assertEqual([f["fully_constrained"] for f in out["features"]], [True] * 3)
+        for f in out["features"]:
+            self.assertEqual(f["sketch"].solve(), 0)
+
+    def test_bad_model(self):
+        with self.assertRaises(ValueError):
+            body.build_model(self.doc, {"bodies": None})
+        with self.assertRaises(ValueError):
+            body.build_model(self.doc, model_of([]), mode="mesh")
+        out = body.build_model(self.doc, model_of([{"type": "loft"}, "junk"]))
+        self.assertEqual([f["ok"] for f in out["features"]], [False, False])
+        self.assertEqual(len(out["shape"].Solids), 0)
