@@ -439,16 +439,61 @@ def _build_body(doc, label, entries):
     for feature, entry, loops in entries:
         if loops is None:
             continue
-        try:
-            volume = _body_feature(doc, body, feature, loops, entry, volume, tip)
-        except Exception as exc:  # noqa: BLE001 - one feature failing must not stop the rest
-            _remove(doc, [entry.get("object"), entry.get("sketch")], body)
-            entry.update(object=None, sketch=None, ok=False, error=f"{type(exc).__name__}: {exc}")
-            body.Tip = tip
-            _recompute(doc)
+        volume = _try_body_feature(doc, body, feature, loops, entry, volume, tip)
+        if not entry["ok"] and "solids" in (entry["error"] or "") and len(loops) > 1:
+            # a Body holds one solid: keep the largest outline with its holes
+            keep = largest_group(loops)
+            if len(keep) < len(loops):
+                left = [k for k in range(len(loops)) if k not in keep]
+                first_error = entry["error"]
+                entry.update(error=None, drawn=[], solve=None, fully_constrained=None)
+                volume = _try_body_feature(doc, body, feature, [loops[k] for k in keep],
+                                           entry, volume, tip)
+                entry["warnings"].append(
+                    f"{first_error}: built only loops {keep}, left out loops {left}")
         if entry["ok"]:
             tip = entry["object"]
     return body
+
+
+def _try_body_feature(doc, body, feature, loops, entry, volume, tip):
+    try:
+        return _body_feature(doc, body, feature, loops, entry, volume, tip)
+    except Exception as exc:  # noqa: BLE001 - one feature failing must not stop the rest
+        _remove(doc, [entry.get("object"), entry.get("sketch")], body)
+        entry.update(object=None, sketch=None, ok=False, error=f"{type(exc).__name__}: {exc}")
+        body.Tip = tip
+        _recompute(doc)
+        return volume
+
+
+def _inside(point, poly: np.ndarray) -> bool:
+    """True if ``point`` (2,) is inside the closed polyline ``poly`` ((n, 2)), by ray casting."""
+    x, y = float(point[0]), float(point[1])
+    a, b = poly, np.roll(poly, -1, axis=0)
+    straddle = (a[:, 1] > y) != (b[:, 1] > y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xs = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+    return bool(np.count_nonzero(straddle & (xs > x)) % 2)
+
+
+def largest_group(loops: list[dict]) -> list[int]:
+    """Indices of the largest outer loop and of the holes directly inside it.
+
+    Loops are nested by the even-odd rule (checked, non-crossing loops): the outer loop is
+    the largest of those inside no other loop; its holes are the loops inside it and inside
+    no other loop that is inside it.
+    """
+    outlines = [loop_outline(lp) for lp in loops]
+    areas = [abs(signed_area(p)) for p in outlines]
+    inside = [[j for j in range(len(loops)) if j != i and areas[j] > areas[i]
+               and _inside(outlines[i][0], outlines[j])] for i in range(len(loops))]
+    outers = [i for i in range(len(loops)) if not inside[i]]
+    if not outers:
+        return list(range(len(loops)))
+    top = max(outers, key=lambda i: areas[i])
+    holes = [i for i in range(len(loops)) if inside[i] == [top]]
+    return [top] + holes
 
 
 # -- mode "part" ----------------------------------------------------------------------------

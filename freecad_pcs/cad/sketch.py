@@ -61,7 +61,7 @@ _GEO_ARGS = {
 
 
 def make_profile_sketch(doc, profile: dict, name: str = "Profile", constrain: bool = True,
-                        complete: bool = False):
+                        complete: bool = True):
     """Create a sketch of a PROFILE on its plane; return the SketchObject.
 
     Parameters

@@ -43,6 +43,36 @@ def circle_loop(center, r, n=48):
                           "radius": float(r)}}
 
 
+def rounded_rect_loop(W, H, rc):
+    """A W x H rectangle from the origin with corner radius rc: lines and tangent arcs."""
+    corners = [((W - rc, rc), (W - rc, 0), (W, rc)), ((W - rc, H - rc), (W, H - rc), (W - rc, H)),
+               ((rc, H - rc), (rc, H), (0, H - rc)), ((rc, rc), (0, rc), (rc, 0))]
+    segs = []
+    for k, (c, a, b) in enumerate(corners):
+        prev_end = corners[k - 1][2]
+        segs.append({"type": "line", "start": list(prev_end), "end": list(a)})
+        segs.append({"type": "arc", "start": list(a), "end": list(b), "center": list(c),
+                     "radius": float(rc), "ccw": True})
+    pts = [s["start"] for s in segs]
+    return {"points2d": pts,
+            "primitive": {"type": "polygon", "segments": segs, "name": "polygon"}}
+
+
+def slot_loop(center, length, r):
+    cx, cy = center
+    h = length / 2.0
+    segs = [
+        {"type": "line", "start": [cx - h, cy - r], "end": [cx + h, cy - r]},
+        {"type": "arc", "start": [cx + h, cy - r], "end": [cx + h, cy + r],
+         "center": [cx + h, cy], "radius": r, "ccw": True},
+        {"type": "line", "start": [cx + h, cy + r], "end": [cx - h, cy + r]},
+        {"type": "arc", "start": [cx - h, cy + r], "end": [cx - h, cy - r],
+         "center": [cx - h, cy], "radius": r, "ccw": True},
+    ]
+    return {"points2d": [s["start"] for s in segs],
+            "primitive": {"type": "polygon", "segments": segs, "name": "slot"}}
+
+
 def poly_loop(points):
     return {"points2d": [list(map(float, p)) for p in points], "primitive": None}
 
@@ -101,6 +131,18 @@ def cup_volume(s=1.0):
     v = math.pi * (30 ** 2 * 50 - 25 ** 2 * 45)
     v -= math.pi * (30 ** 2 - GROOVE[0] ** 2) * GROOVE[3]
     return v * s ** 3
+
+
+def _scaled(prim, s):
+    """A PRIMITIVE with every coordinate and radius multiplied by ``s``."""
+    if isinstance(prim, dict):
+        return {k: (v * s if k in ("radius", "width", "height") else _scaled(v, s))
+                for k, v in prim.items()}
+    if isinstance(prim, list):
+        return [_scaled(v, s) for v in prim]
+    if isinstance(prim, float):
+        return prim * s
+    return prim
 
 
 BOW_TIE = [(60, 50), (70, 60), (70, 50), (60, 60)]
@@ -352,6 +394,57 @@ class TestOther(ModelCase):
         self.assertEqual([f["fully_constrained"] for f in out["features"]], [True] * 3)
         for f in out["features"]:
             self.assertEqual(f["sketch"].solve(), 0)
+
+    def test_lines_and_arcs_fully_constrained(self):
+        W, H, rc, T = 100.0, 60.0, 8.0, 5.0
+        loops = [rounded_rect_loop(W, H, rc), slot_loop((50.0, 30.0), 30.0, 4.0)]
+        for s in (1e-3, 1.0, 1e3):
+            with self.subTest(scale=s):
+                scaled = [{"points2d": (np.array(lp["points2d"]) * s).tolist(),
+                           "primitive": _scaled(lp["primitive"], s)} for lp in loops]
+                out = self.build([extrude(0, "Pad base", "add", plane(), scaled, s * T)],
+                                 fresh=True)
+                f = out["features"][0]
+                self.assertTrue(f["ok"], f["error"])
+                self.assertEqual(f["drawn"], ["polygon", "slot"])
+                self.assertTrue(f["fully_constrained"])
+                sk = f["sketch"]
+                kinds = [c.Type for c in sk.Constraints]
+                self.assertEqual(kinds.count("Tangent"), 12)
+                self.assertEqual(
+                    {g.TypeId for g in sk.Geometry},
+                    {"Part::GeomLineSegment", "Part::GeomArcOfCircle"})
+                area = W * H - (4 - math.pi) * rc ** 2 - (30.0 * 8.0 + math.pi * 16.0)
+                self.assertVolume(out["shape"], area * T * s ** 3)
+        # redesign: the slot's radius (the second loop's name is made unique)
+        names = {c.Name for c in sk.Constraints}
+        slot_radius = sorted(n for n in names if n.startswith("Radius") and "_" in n)
+        self.assertTrue(slot_radius, names)
+        sk.setDatum(slot_radius[0], 5.0 * 1e3)
+        self.doc.recompute()
+        self.assertEqual(sk.solve(), 0)
+        area = W * H - (4 - math.pi) * rc ** 2 - (30.0 * 10.0 + math.pi * 25.0)
+        self.assertVolume(out["bodies"][0].Shape, area * T * 1e9)
+
+    def test_separate_solids_keep_the_largest_outline(self):
+        # an island inside a hole and a second outline far away: a Body holds one solid
+        loops = [rect_loop(0, 0, 50, 50), rect_loop(10, 10, 30, 30), rect_loop(20, 20, 10, 10),
+                 rect_loop(100, 0, 10, 10)]
+        out = self.build([extrude(0, "Pad base", "add", plane(), loops, 2.0),
+                          extrude(1, "Pad boss", "add", plane((0, 0, 2)),
+                                  [circle_loop((5, 5), 3)], 4.0)])
+        base, boss = out["features"]
+        self.assertTrue(base["ok"], base["error"])
+        self.assertTrue(boss["ok"], boss["error"])
+        self.assertTrue(any("left out loops [2, 3]" in w for w in base["warnings"]),
+                        base["warnings"])
+        self.assertEqual(base["drawn"], ["rectangle", "rectangle"])
+        self.assertVolume(out["shape"], (2500 - 900) * 2 + math.pi * 9 * 4)
+        # the Part workbench keeps every solid (the island and the far square too)
+        out = self.build([extrude(0, "Pad base", "add", plane(), loops, 2.0)], mode="part",
+                         fresh=True)
+        self.assertTrue(out["features"][0]["ok"])
+        self.assertVolume(out["shape"], (2500 - 900 + 100 + 100) * 2)
 
     def test_bad_model(self):
         with self.assertRaises(ValueError):
