@@ -77,6 +77,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--report", help="report.json")
     r.add_argument("--seeds", type=_positive_int, default=500)
     r.add_argument("--random-seed", type=int, default=0)
+    r.add_argument("--features", choices=("body", "part", "sets"), default="body",
+                   help="body: a PartDesign Body of sketches, Pad/Pocket/Revolution/Groove in "
+                        "the composed order (default); part: Part-workbench features with "
+                        "booleans; sets: one feature per enabled set (no composition)")
+    r.add_argument("--compare-png", help="PNG of the mesh (unexplained regions red) above the "
+                                         "built part")
 
     d = sub.add_parser("demo", help="the whole job on a built-in sample part")
     d.add_argument("--out", default="demo-out", help="output folder (demo-out)")
@@ -159,7 +165,8 @@ def cmd_reconstruct(args) -> int:
     from freecad_pcs import headless
 
     return headless.run_reconstruct(args.mesh, args.out, step=args.step, report=args.report,
-                                    seeds=args.seeds, random_seed=args.random_seed)
+                                    seeds=args.seeds, random_seed=args.random_seed,
+                                    features=args.features, compare_png=args.compare_png)
 
 
 def cmd_demo(args) -> int:

@@ -51,21 +51,37 @@ class BadInput(Exception):
 # -- public entry points --------------------------------------------------------------------
 
 
+#: Ways to build the features (``reconstruct --features``).
+FEATURE_MODES = ("body", "part", "sets")
+
+#: Builds retried after freecadcmd died inside the geometry kernel, each without the feature
+#: it was building.
+MAX_BUILD_RETRIES = 4
+
+
 def run_reconstruct(mesh_path, out_fcstd, step=None, report=None, seeds=500,
-                    random_seed=0) -> int:
+                    random_seed=0, features="body", compare_png=None) -> int:
     """Analyse a mesh, build the features, save ``out_fcstd``; return an exit code.
 
     Parameters
     ----------
-    mesh_path : str, a mesh FreeCAD's Mesh module reads (STL, OBJ, PLY, OFF...)
+    mesh_path : str, a mesh file (STL, OBJ, PLY, OFF)
     out_fcstd : str, the FreeCAD document written
     step : str, optional, also export the part as STEP
-    report : str, optional, write report.json (sets, parameters, deviation, timings, volumes)
+    report : str, optional, write report.json (features, agreement with the mesh, sets,
+        parameters, timings, volumes)
     seeds, random_seed : int, engine parameters
+    features : "body" (PartDesign Body from the composed model, default), "part" (Part
+        features with booleans) or "sets" (one feature per enabled set, no composition)
+    compare_png : str, optional, a picture of the mesh (unexplained regions red) above the
+        built part
     """
+    if features not in FEATURE_MODES:
+        raise ValueError(f"features must be one of {FEATURE_MODES}, got {features!r}")
     job = {"task": "reconstruct", "mesh": _abs(mesh_path), "out": _abs(out_fcstd),
            "step": _abs(step), "report": _abs(report), "seeds": int(seeds),
-           "random_seed": int(random_seed)}
+           "random_seed": int(random_seed), "features": features,
+           "compare_png": _abs(compare_png)}
     return _dispatch(job)
 
 
@@ -101,7 +117,13 @@ def _dispatch(job: dict) -> int:
     if "FreeCAD" in sys.modules:
         outcome = run_job_here(job)
     else:
-        outcome = run_job_in_freecadcmd(job)
+        tmp = tempfile.mkdtemp(prefix="pcs-engine-")
+        try:
+            outcome = _run_engine_first(job, tmp)
+            if outcome is None:
+                outcome = run_job_in_freecadcmd(job)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
     code = int(outcome.get("exit", EXIT_INTERNAL))
     if code != EXIT_OK:
         sys.stderr.write(f"freecad-pcs: {outcome.get('error') or 'failed'}\n")
@@ -116,15 +138,78 @@ def _dispatch(job: dict) -> int:
 def summary_line(rep: dict, seconds: float) -> str:
     """Return the one line printed after a successful run."""
     part = rep.get("part") or {}
-    dev = rep.get("deviation") or {}
-    built = sum(1 for s in rep.get("sets", []) if s.get("feature"))
+    agree = rep.get("agreement") or {}
+    feats = rep.get("features")
+    if feats is not None:
+        built = sum(1 for f in feats if f.get("ok"))
+    else:
+        built = sum(1 for s in rep.get("sets", []) if s.get("feature"))
     text = f"{os.path.basename(rep.get('mesh', ''))}: {len(rep.get('sets', []))} sets, "
     text += f"{built} features"
+    if part.get("solids") is not None:
+        text += f" ({part['solids']} solid{'s' if part['solids'] != 1 else ''})"
     if part.get("volume") is not None:
         text += f", part volume {part['volume']:.6g}"
-    if dev.get("rms") is not None:
-        text += f", deviation RMS {dev['rms']:.3g} max {dev['max']:.3g}"
+    if agree.get("iou") is not None:
+        text += f", IoU {agree['iou']:.3f}"
+    m2p, p2m = agree.get("mesh_to_model") or {}, agree.get("model_to_mesh") or {}
+    if m2p.get("rms") is not None:
+        text += (f", deviation RMS {m2p['rms']:.3g} / {p2m.get('rms', float('nan')):.3g} "
+                 f"({m2p['rms_pct']:.2f}% / {p2m.get('rms_pct', float('nan')):.2f}% of the "
+                 f"diagonal), unexplained {100 * agree.get('unexplained_share', 0):.1f}%")
     return text + f" in {seconds:.1f} s -> {rep.get('out')}"
+
+
+def _run_engine_first(job: dict, tmp: str) -> dict | None:
+    """The engine in this (plain) Python, before FreeCAD starts; None when it went well.
+
+    The same code and libraries as ``analyze`` then give the same result for the same input
+    and seed, whichever Python the CLI runs in; and the result outlives a geometry kernel
+    crash in freecadcmd (the build is retried from it). Sets ``job["engine_result"]``
+    (and, for the demo, writes the sample mesh and points ``job["mesh"]`` at it).
+    """
+    from freecad_pcs.engine.pipeline import AnalysisParams, analyze_mesh
+    from freecad_pcs.engine.types import MeshError
+
+    t = time.perf_counter()
+    if job["task"] == "demo":
+        from freecad_pcs.engine.samples import make_sample
+
+        try:
+            os.makedirs(job["out_dir"], exist_ok=True)
+            sample = make_sample(job["sample"])
+        except (OSError, ValueError) as exc:
+            return {"exit": EXIT_BAD_INPUT, "error": str(exc)}
+        mesh_path = os.path.join(job["out_dir"], f"{job['sample']}.stl")
+        sample.mesh.export(mesh_path)
+        job["sample_written"] = {"volume": float(sample.volume),
+                                 "components": [c.name for c in sample.components]}
+        job["mesh"] = mesh_path
+    elif job["task"] == "reconstruct":
+        mesh_path = job["mesh"]
+        if not os.path.isfile(mesh_path):
+            return {"exit": EXIT_BAD_INPUT, "error": f"mesh file not found: {mesh_path}"}
+        for key, what in (("out", "output"), ("step", "STEP"), ("report", "report")):
+            try:
+                _check_out(job.get(key), what)
+            except BadInput as exc:
+                return {"exit": EXIT_BAD_INPUT, "error": str(exc)}
+        if not str(job["out"]).lower().endswith(".fcstd"):
+            return {"exit": EXIT_BAD_INPUT,
+                    "error": f"the output must be a .FCStd file: {job['out']}"}
+    else:
+        return None
+    params = AnalysisParams(n_seeds=job["seeds"], random_state=job["random_seed"],
+                            compose=job.get("features", "body") != "sets")
+    try:
+        result, _ = analyze_mesh(mesh_path, params)
+    except MeshError as exc:
+        return {"exit": EXIT_BAD_INPUT, "error": str(exc)}
+    path = os.path.join(tmp, "engine-result.json")
+    result.to_json(path)
+    job["engine_result"] = path
+    job["engine_seconds"] = time.perf_counter() - t
+    return None
 
 
 # -- running in freecadcmd ------------------------------------------------------------------
@@ -171,9 +256,29 @@ def run_job_in_freecadcmd(job: dict) -> dict:
     exe = find_freecadcmd()
     if exe is None:
         return {"exit": EXIT_BAD_INPUT, "error": INSTALL_HINT}
+    job = dict(job)
+    skipped = list(job.get("skip_features") or [])
+    for attempt in range(MAX_BUILD_RETRIES + 1):
+        job["skip_features"] = skipped
+        outcome, crashed_on = _run_freecadcmd_once(exe, job)
+        if crashed_on is None or attempt == MAX_BUILD_RETRIES:
+            if skipped and outcome.get("report") is not None:
+                outcome["report"].setdefault("warnings", []).extend(
+                    f"{name}: left out, it crashed FreeCAD's geometry kernel" for _, _, name
+                    in skipped)
+            return outcome
+        log.warning("freecadcmd died while building %s; retrying without it", crashed_on[2])
+        skipped.append(crashed_on)
+    return outcome
+
+
+def _run_freecadcmd_once(exe, job: dict):
+    """One freecadcmd run: ``(outcome, crashed_on)``; ``crashed_on`` is ``[body, feature,
+    name]`` of the feature being built when the process died without a result, else None."""
     tmp = tempfile.mkdtemp(prefix="pcs-headless-")
     try:
-        job = {**job, "repo": _repo_root(), "result": os.path.join(tmp, "result.json")}
+        job = {**job, "repo": _repo_root(), "result": os.path.join(tmp, "result.json"),
+               "progress": os.path.join(tmp, "progress.jsonl")}
         job_path = os.path.join(tmp, "job.json")
         with open(job_path, "w", encoding="utf-8") as fh:
             json.dump(job, fh)
@@ -202,25 +307,50 @@ def run_job_in_freecadcmd(job: dict) -> dict:
                 stderr=None if verbose else subprocess.STDOUT,
                 timeout=float(timeout) if timeout else None, check=False)
         except subprocess.TimeoutExpired:
-            return {"exit": EXIT_INTERNAL, "error": f"freecadcmd timed out after {timeout} s"}
+            return {"exit": EXIT_INTERNAL,
+                    "error": f"freecadcmd timed out after {timeout} s"}, None
         except OSError as exc:
-            return {"exit": EXIT_BAD_INPUT, "error": f"cannot run {exe}: {exc}"}
+            return {"exit": EXIT_BAD_INPUT, "error": f"cannot run {exe}: {exc}"}, None
         try:
             with open(job["result"], encoding="utf-8") as fh:
                 outcome = json.load(fh)
         except (OSError, ValueError):
+            crashed_on = _feature_in_progress(job["progress"])
+            if crashed_on is not None:
+                return {"exit": EXIT_INTERNAL, "error": f"freecadcmd died while building "
+                        f"{crashed_on[2]} (exit {proc.returncode})"}, crashed_on
             tail = ""
             if proc.stdout:
                 lines = proc.stdout.decode("utf-8", "replace").strip().splitlines()
                 tail = "; ".join(lines[-5:])
             detail = f": {tail}" if tail else ""
             return {"exit": EXIT_INTERNAL,
-                    "error": f"{exe} wrote no result (exit {proc.returncode}){detail}"}
+                    "error": f"{exe} wrote no result (exit {proc.returncode}){detail}"}, None
         if outcome.get("traceback") and verbose:
             sys.stderr.write(outcome["traceback"])
-        return outcome
+        return outcome, None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _feature_in_progress(path) -> list | None:
+    """The feature a build started and did not finish, from its progress file, or None."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            lines = [json.loads(x) for x in fh if x.strip()]
+    except (OSError, ValueError):
+        return None
+    open_ = {}
+    for rec in lines:
+        key = (rec.get("body"), rec.get("id"))
+        if rec.get("event") == "start":
+            open_[key] = rec.get("name") or f"feature {rec.get('id')}"
+        else:
+            open_.pop(key, None)
+    if not open_:
+        return None
+    (body, fid), name = list(open_.items())[-1]
+    return [body, fid, name]
 
 
 # -- inside FreeCAD -------------------------------------------------------------------------
@@ -287,18 +417,24 @@ def _check_out(path, what):
 def reconstruct(job: dict, extras: dict | None = None) -> dict:
     """Inside FreeCAD: the reconstruct job; returns the report (also written if asked).
 
-    ``extras`` (demo): ``{"sets_png", "sections_png", "part_png", "result_json",
-    "sections_csv"}`` paths.
+    ``job["engine_result"]`` (a result.json computed before FreeCAD started) is used as is;
+    without it the engine runs here. ``job["features"]``: ``body`` (default), ``part`` or
+    ``sets`` (see :func:`run_reconstruct`). ``job["skip_features"]``: ``[body, id, name]`` of
+    features left out (they crashed an earlier attempt). ``extras`` (demo): ``{"sets_png",
+    "sections_png", "part_png", "result_json", "sections_csv"}`` paths.
     """
     import FreeCAD
     import Mesh
 
-    from freecad_pcs.cad import build, deviation, make, objects
+    from freecad_pcs.cad import build, make, objects
 
     extras = extras or {}
     t_all = time.perf_counter()
     timings: dict = {}
     warnings: list = []
+    mode = job.get("features") or "body"
+    if mode not in FEATURE_MODES:
+        raise BadInput(f"features must be one of {', '.join(FEATURE_MODES)}: {mode!r}")
     mesh_path = job["mesh"]
     if not os.path.isfile(mesh_path):
         raise BadInput(f"mesh file not found: {mesh_path}")
@@ -324,23 +460,44 @@ def reconstruct(job: dict, extras: dict | None = None) -> dict:
 
         t = time.perf_counter()
         log.info("analysing %s (%d facets)", mesh_path, mesh.CountFacets)
+        engine_result = None
+        if job.get("engine_result"):
+            with open(job["engine_result"], encoding="utf-8") as fh:
+                engine_result = fh.read()
         analysis = make.make_analysis(doc, mesh_obj, {"Seeds": job["seeds"],
-                                                      "RandomSeed": job["random_seed"]})
-        timings["analysis"] = time.perf_counter() - t
+                                                      "RandomSeed": job["random_seed"]},
+                                      result=engine_result)
+        timings["analysis"] = job.get("engine_seconds") or (time.perf_counter() - t)
 
         t = time.perf_counter()
         set_objs = make.make_sets(doc, analysis)
         timings["sets"] = time.perf_counter() - t
 
+        result = objects.result_dict(analysis)
         t = time.perf_counter()
-        log.info("building features of %d sets", len(set_objs))
-        built = build.build_features(doc, set_objs, fuse=True)
+        built, model_built = None, None
+        model = result.get("model")
+        if mode != "sets" and model:
+            model_built = _build_model_guarded(doc, model, mode, job, warnings)
+            shape = model_built["shape"]
+            if shape is None or not shape.Solids:
+                warnings.append("the composed model gave no solid; building the sets instead")
+                model_built = None
+        if model_built is None:
+            log.info("building features of %d sets", len(set_objs))
+            built = build.build_features(doc, set_objs, fuse=True)
+            shape = build.part_shape(built)
+        else:
+            # the sets stay in the document for the user to look at, hidden
+            for obj in set_objs:
+                if hasattr(obj, "ViewObject") and obj.ViewObject is not None:
+                    obj.ViewObject.Visibility = False
         doc.recompute()
         timings["build"] = time.perf_counter() - t
-        shape = build.part_shape(built)
-        if shape is None:
-            warnings.append("no feature could be built (no set has a buildable kind); "
-                            "the document holds the analysis and its sets only")
+        if shape is None or not shape.Solids:
+            shape = None
+            warnings.append("no feature could be built; the document holds the analysis and "
+                            "its sets only")
 
         t = time.perf_counter()
         doc.saveAs(job["out"])
@@ -354,19 +511,25 @@ def reconstruct(job: dict, extras: dict | None = None) -> dict:
             else:
                 warnings.append(f"no part: {job['step']} not written")
 
-        dev = None
+        agree = None
         if shape is not None:
             t = time.perf_counter()
-            dev = deviation.mesh_deviation(mesh_obj, shape)
-            timings["deviation"] = time.perf_counter() - t
+            agree, arrays = _agreement(mesh_obj, shape)
+            timings["agreement"] = time.perf_counter() - t
+            if job.get("compare_png"):
+                from freecad_pcs.engine.plot import plot_comparison
 
-        result = objects.result_dict(analysis)
+                plot_comparison(*arrays, job["compare_png"], agree["unexplained_faces"],
+                                title=f"{mesh_obj.Label}: IoU {agree['iou']:.3f}, "
+                                      f"{len(shape.Solids)} solid(s)")
+
         if extras:
             t = time.perf_counter()
-            _extras(extras, analysis, set_objs, built, shape, warnings)
+            _extras(extras, analysis, set_objs, built, shape, warnings, model_built)
             timings["extras"] = time.perf_counter() - t
         timings["total"] = time.perf_counter() - t_all
-        rep = _report(job, result, set_objs, built, shape, dev, timings, warnings)
+        rep = _report(job, result, set_objs, built, shape, agree, timings, warnings,
+                      model_built)
     finally:
         FreeCAD.closeDocument(doc.Name)
     if job.get("report"):
@@ -376,7 +539,46 @@ def reconstruct(job: dict, extras: dict | None = None) -> dict:
     return rep
 
 
-def _extras(extras, analysis, set_objs, built, shape, warnings):
+def _build_model_guarded(doc, model: dict, mode: str, job: dict, warnings: list) -> dict:
+    """``body.build_model`` with the features of ``job["skip_features"]`` left out and a
+    progress file written around every feature (so a crash names the feature)."""
+    from freecad_pcs.cad import body as body_builder
+
+    skip = {(int(b), int(i)) for b, i, _ in job.get("skip_features") or []}
+    if skip:
+        model = {**model, "bodies": [
+            {**bd, "features": [ft for ft in bd.get("features", [])
+                                if (int(bd.get("id", 0)), int(ft.get("id", -1))) not in skip]}
+            for bd in model.get("bodies", [])]}
+    progress_path = job.get("progress")
+
+    def on_feature(event, body_id, feature):
+        if not progress_path:
+            return
+        with open(progress_path, "a", encoding="utf-8") as fh:
+            fh.write(json.dumps({"event": event, "body": body_id, "id": feature.get("id"),
+                                 "name": feature.get("name")}) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    out = body_builder.build_model(doc, model, mode=mode, on_feature=on_feature)
+    for entry in out["features"]:
+        if not entry.get("ok"):
+            warnings.append(f"{entry.get('name')}: left out ({entry.get('error')})")
+    return out
+
+
+def _agreement(mesh_obj, shape) -> dict:
+    """The engine's agreement figures between the mesh and the built part's tessellation."""
+    from freecad_pcs.cad import deviation, objects
+    from freecad_pcs.engine.occupancy import agreement
+
+    mv, mf = objects.mesh_arrays(mesh_obj)
+    sv, sf = deviation.shape_triangles(shape)
+    return agreement(mv, mf, sv, sf), (mv, mf, sv, sf)
+
+
+def _extras(extras, analysis, set_objs, built, shape, warnings, model_built=None):
     from freecad_pcs.cad import export, objects
 
     result = objects.result_of(analysis)
@@ -410,14 +612,24 @@ def _extras(extras, analysis, set_objs, built, shape, warnings):
                                                                  .DiagonalLength)],
                         False, "#333333", 0.6) for e in shape.Edges]
             colors = {obj.SetId: obj.Color for obj in set_objs}
-            for key, entry in built.items():
-                if key == "fused" or entry.get("feature") is None:
-                    continue
-                for sk in entry["sketches"]:
-                    for e in sk.Shape.Edges:
-                        pts = [(p.x, p.y, p.z) for p in e.discretize(Number=64)]
-                        curves.append((pts, False, colors.get(key, "#1f5fbf"), 2.0))
-            n_feat = sum(1 for k, e in built.items() if k != "fused" and e.get("feature"))
+            sketches = []
+            if built:
+                for key, entry in built.items():
+                    if key == "fused" or entry.get("feature") is None:
+                        continue
+                    sketches += [(sk, colors.get(key, "#1f5fbf")) for sk in entry["sketches"]]
+                n_feat = sum(1 for k, e in built.items() if k != "fused" and e.get("feature"))
+            else:
+                from freecad_pcs.engine.plot import set_color
+
+                ok = [e for e in model_built["features"] if e.get("ok")]
+                sketches = [(e["sketch"], set_color(i)) for i, e in enumerate(ok)
+                            if e.get("sketch") is not None]
+                n_feat = len(ok)
+            for sk, color in sketches:
+                for e in sk.Shape.Edges:
+                    pts = [(p.x, p.y, p.z) for p in e.discretize(Number=64)]
+                    curves.append((pts, False, color, 2.0))
             plot_sections(v, f, curves, extras["part_png"], mesh_alpha=0.9,
                           title=f"built part: {n_feat} features, volume {shape.Volume:.5g}")
 
@@ -448,9 +660,11 @@ def _params_summary(params: dict) -> dict:
     return out
 
 
-def _report(job, result, set_objs, built, shape, dev, timings, warnings) -> dict:
+def _report(job, result, set_objs, built, shape, agree, timings, warnings,
+            model_built=None) -> dict:
     import FreeCAD
 
+    built = built or {}
     sets = []
     for obj in set_objs:
         entry = built.get(obj.SetId) or {}
@@ -473,14 +687,43 @@ def _report(job, result, set_objs, built, shape, dev, timings, warnings) -> dict
         bb = shape.BoundBox
         part = {"volume": float(shape.Volume), "area": float(shape.Area),
                 "solids": len(shape.Solids), "valid": bool(shape.isValid()),
-                "bbox": [bb.XMin, bb.YMin, bb.ZMin, bb.XMax, bb.YMax, bb.ZMax],
-                "object": built["fused"].Label if built.get("fused") is not None else None}
+                "bbox": [bb.XMin, bb.YMin, bb.ZMin, bb.XMax, bb.YMax, bb.ZMax]}
+        if built.get("fused") is not None:
+            part["object"] = built["fused"].Label
+        elif model_built is not None:
+            part["object"] = [b.Label for b in model_built["bodies"] if b is not None]
+    features = None
+    if model_built is not None:
+        gains = {}
+        for bd in (result.get("model") or {}).get("bodies", []):
+            for ft in bd.get("features", []):
+                gains[(bd.get("id"), ft.get("id"))] = ft
+        features = []
+        for entry in model_built["features"]:
+            ft = gains.get((entry.get("body"), entry.get("id")), {})
+            features.append({
+                "id": entry.get("id"), "body": entry.get("body"), "name": entry.get("name"),
+                "type": ft.get("type"), "role": ft.get("role"), "gain": ft.get("gain"),
+                "source": ft.get("source"), "ok": bool(entry.get("ok")),
+                "error": entry.get("error"),
+                "object": entry["object"].Label if entry.get("object") is not None else None,
+                "sketch": entry["sketch"].Label if entry.get("sketch") is not None else None,
+                "drawn": entry.get("drawn"), "fully_constrained": entry.get("fully_constrained"),
+            })
+    rep_agree = None
+    if agree is not None:
+        rep_agree = {k: v for k, v in agree.items() if k != "unexplained_faces"}
+        rep_agree["unexplained_faces"] = len(agree.get("unexplained_faces", []))
+    model = result.get("model") or {}
     return {
         "mesh": job["mesh"], "out": job["out"], "step": job.get("step"),
         "freecad_version": ".".join(FreeCAD.Version()[:3]),
+        "features_mode": job.get("features") or "body",
+        "built_from": "model" if model_built is not None else "sets",
         "params": result.get("params", {}), "summary": result.get("summary", {}),
-        "sets": sets, "part": part,
-        "deviation": dev.summary() if dev is not None else None,
+        "model_iou_estimate": model.get("iou"),
+        "features": features, "sets": sets, "part": part,
+        "agreement": rep_agree,
         "timings": {"engine": result.get("timings", {}),
                     **{k: round(v, 3) for k, v in timings.items()}},
         "warnings": warnings,
@@ -496,24 +739,30 @@ def demo(job: dict) -> dict:
         os.makedirs(out_dir, exist_ok=True)
     except OSError as exc:
         raise BadInput(f"cannot create {out_dir}: {exc}") from None
-    try:
-        sample = make_sample(job["sample"])
-    except ValueError as exc:
-        raise BadInput(str(exc)) from None
     stl = os.path.join(out_dir, f"{job['sample']}.stl")
-    sample.mesh.export(stl)
+    written = job.get("sample_written")
+    if written is None:
+        try:
+            sample = make_sample(job["sample"])
+        except ValueError as exc:
+            raise BadInput(str(exc)) from None
+        sample.mesh.export(stl)
+        written = {"volume": float(sample.volume),
+                   "components": [c.name for c in sample.components]}
     sub = {"task": "reconstruct", "mesh": stl, "out": os.path.join(out_dir, "part.FCStd"),
            "step": os.path.join(out_dir, "part.step"),
            "report": os.path.join(out_dir, "report.json"), "seeds": job["seeds"],
-           "random_seed": job.get("random_seed", 0)}
+           "random_seed": job.get("random_seed", 0), "features": job.get("features", "body"),
+           "engine_result": job.get("engine_result"), "engine_seconds":
+               job.get("engine_seconds"), "skip_features": job.get("skip_features"),
+           "progress": job.get("progress")}
     extras = {"sets_png": os.path.join(out_dir, "sets.png"),
               "sections_png": os.path.join(out_dir, "sections.png"),
               "part_png": os.path.join(out_dir, "part.png"),
               "result_json": os.path.join(out_dir, "result.json"),
               "sections_csv": os.path.join(out_dir, "sections.csv")}
     rep = reconstruct(sub, extras)
-    rep["sample"] = {"name": job["sample"], "volume": sample.volume,
-                     "components": [c.name for c in sample.components]}
+    rep["sample"] = {"name": job["sample"], **written}
     with open(sub["report"], "w", encoding="utf-8") as fh:
         json.dump(rep, fh, indent=1, default=_json_default)
         fh.write("\n")

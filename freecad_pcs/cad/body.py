@@ -362,6 +362,22 @@ def _result_error(obj, before: float, role: str, single: bool) -> str | None:
     return None
 
 
+def _changed_region(previous, obj, role):
+    """The material ``obj`` added (or cut) to the body, in world coordinates, or None.
+
+    (``AddSubShape`` would say it without a boolean, but it is stored in the feature's own
+    coordinates, so its side of the sketch plane cannot be read off directly.)
+    """
+    try:
+        new = obj.Shape
+        if previous is None:
+            return new if role == "add" else None
+        old = previous.Shape
+        return new.cut(old) if role == "add" else old.cut(new)
+    except (RuntimeError, Part.OCCError):
+        return None
+
+
 def _on_plus_side(shape, plane: dict) -> bool | None:
     """True if ``shape`` lies on the ``+normal`` side of ``plane`` (None: cannot tell)."""
     try:
@@ -416,7 +432,7 @@ def _body_feature(doc, body, feature, loops, entry, volume, tip):
         obj.Angle = float(feature.get("angle", 360.0))
     _recompute(doc)
     if kind == "extrude" and obj.isValid():
-        side = _on_plus_side(getattr(obj, "AddSubShape", None), feature["plane"])
+        side = _on_plus_side(_changed_region(tip, obj, role), feature["plane"])
         if side is False:
             obj.Reversed = not obj.Reversed
             _recompute(doc)
@@ -432,13 +448,20 @@ def _body_feature(doc, body, feature, loops, entry, volume, tip):
     return volume
 
 
-def _build_body(doc, label, entries):
+def _notify(on_feature, event, entry, feature):
+    if on_feature is not None:
+        on_feature(event, entry["body"], {"id": entry["id"], "name": entry["name"],
+                                          "ok": entry.get("ok")})
+
+
+def _build_body(doc, label, entries, on_feature=None):
     body = doc.addObject("PartDesign::Body", "Body")
     body.Label = label
     volume, tip = 0.0, None
     for feature, entry, loops in entries:
         if loops is None:
             continue
+        _notify(on_feature, "start", entry, feature)
         volume = _try_body_feature(doc, body, feature, loops, entry, volume, tip)
         if not entry["ok"] and "solids" in (entry["error"] or "") and len(loops) > 1:
             # a Body holds one solid: keep the largest outline with its holes
@@ -453,6 +476,7 @@ def _build_body(doc, label, entries):
                     f"{first_error}: built only loops {keep}, left out loops {left}")
         if entry["ok"]:
             tip = entry["object"]
+        _notify(on_feature, "end", entry, feature)
     return body
 
 
@@ -565,11 +589,12 @@ def _part_feature(doc, feature, loops, entry, current, volume):
     return current, volume
 
 
-def _build_part(doc, label, entries):
+def _build_part(doc, label, entries, on_feature=None):
     current, volume = None, 0.0
     for feature, entry, loops in entries:
         if loops is None:
             continue
+        _notify(on_feature, "start", entry, feature)
         try:
             current, volume = _part_feature(doc, feature, loops, entry, current, volume)
         except Exception as exc:  # noqa: BLE001 - one feature failing must not stop the rest
@@ -577,6 +602,7 @@ def _build_part(doc, label, entries):
             entry.update(object=None, sketch=None, tool=None, ok=False,
                          error=f"{type(exc).__name__}: {exc}")
             _recompute(doc)
+        _notify(on_feature, "end", entry, feature)
     if current is not None and current.Label != label:
         if current.TypeId in ("Part::Fuse", "Part::Cut"):
             current.Label = label
@@ -586,7 +612,8 @@ def _build_part(doc, label, entries):
 # -- the model ------------------------------------------------------------------------------
 
 
-def build_model(doc, model: dict, mode: str = "body", name: str = "PcsPart") -> dict:
+def build_model(doc, model: dict, mode: str = "body", name: str = "PcsPart",
+                on_feature=None) -> dict:
     """Build a MODEL (version 1) into ``doc``; return what was made.
 
     Parameters
@@ -598,6 +625,9 @@ def build_model(doc, model: dict, mode: str = "body", name: str = "PcsPart") -> 
         PartDesign Bodies (default) or Part-workbench features with booleans.
     name : str
         Label of the result of each body (``name`` alone for one body, ``name <id>`` else).
+    on_feature : callable(event, body_id, {"id", "name", "ok"}), optional
+        Called with ``"start"`` before the geometry kernel sees a feature and ``"end"`` after
+        (the headless runner logs them so a kernel crash names the feature that caused it).
 
     Returns
     -------
@@ -626,9 +656,9 @@ def build_model(doc, model: dict, mode: str = "body", name: str = "PcsPart") -> 
         entries = [_prepare(feature, k, bid) for k, feature in enumerate(feats)]
         features.extend(e for _, e, _ in entries)
         if mode == "body":
-            result = _build_body(doc, label, entries)
+            result = _build_body(doc, label, entries, on_feature)
         else:
-            result = _build_part(doc, label, entries)
+            result = _build_part(doc, label, entries, on_feature)
         bodies.append(result)
         for _, entry, _ in entries:
             if entry["error"]:

@@ -146,11 +146,23 @@ def default_tolerance(shape) -> float:
 
 
 def shape_triangles(shape, tolerance: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Return ``(vertices (n, 3), faces (m, 3))`` of the shape's tessellation."""
+    """Return ``(vertices (n, 3), faces (m, 3))`` of the shape's tessellation.
+
+    ``MeshPart.meshFromShape`` with an absolute deflection and a 0.35 rad angular one:
+    ``Shape.tessellate`` is about 1000x slower on a part modelled in metres (its angular
+    deflection is fixed and fine: a 6 mm nut in metres took 20-46 s, in mm 0.01 s).
+    """
     tol = float(tolerance) if tolerance else default_tolerance(shape)
-    verts, tris = shape.tessellate(tol)
-    v = np.array([(p.x, p.y, p.z) for p in verts], dtype=np.float64).reshape(-1, 3)
-    f = np.array(tris, dtype=np.int64).reshape(-1, 3)
+    try:
+        import MeshPart
+
+        mesh = MeshPart.meshFromShape(Shape=shape, LinearDeflection=tol,
+                                      AngularDeflection=0.35, Relative=False)
+        points, facets = mesh.Topology
+    except Exception:  # noqa: BLE001 - old FreeCAD or a shape MeshPart refuses
+        points, facets = shape.tessellate(tol)
+    v = np.array([(p.x, p.y, p.z) for p in points], dtype=np.float64).reshape(-1, 3)
+    f = np.array(facets, dtype=np.int64).reshape(-1, 3)
     return v, f
 
 

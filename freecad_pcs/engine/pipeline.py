@@ -1,7 +1,7 @@
 """Runs every engine stage in order, with progress, cancel and per-stage timings.
 
     load -> curvature -> seeds -> sections -> similarity -> outliers -> embedding -> clustering
-    -> sweeps
+    -> sweeps -> compose
 
 Returns one :class:`~freecad_pcs.engine.resultio.PcsResult`.
 """
@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from freecad_pcs.engine import meshprep
+from freecad_pcs.engine.compose import ComposeParams
 from freecad_pcs.engine.resultio import PcsResult
 from freecad_pcs.engine.sections import SectionParams, compute_sections
 from freecad_pcs.engine.seeds import select_seeds
@@ -24,7 +25,7 @@ from freecad_pcs.engine.types import Cancelled
 log = logging.getLogger(__name__)
 
 STAGES = ("load", "curvature", "seeds", "sections", "similarity", "outliers", "embedding",
-          "clustering", "sweeps")
+          "clustering", "sweeps", "compose")
 
 
 @dataclass
@@ -47,6 +48,8 @@ class AnalysisParams:
     roi_faces: list | None = None
     sections: SectionParams = field(default_factory=SectionParams)
     similarity: SimilarityParams | None = None
+    compose: bool = True
+    compose_params: ComposeParams = field(default_factory=ComposeParams)
 
     def resolved_threshold(self) -> float:
         if self.outlier_threshold is not None:
@@ -58,6 +61,7 @@ class AnalysisParams:
         d["outlier_threshold"] = self.resolved_threshold()
         d["similarity"] = self.similarity_params().as_dict()
         d["sections"] = self.sections.as_dict()
+        d["compose_params"] = self.compose_params.as_dict()
         if self.roi_faces is not None:
             d["roi_faces"] = len(self.roi_faces)
         return d
@@ -121,6 +125,7 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
     t_all = time.perf_counter()
 
     clock.start("load")
+    raw = None
     if isinstance(mesh, meshprep.MeshModel):
         model = mesh
         clock.stop()
@@ -136,6 +141,7 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
         clock.stop()
         clock.start("curvature")
         model = meshprep.prepare_arrays(v, f, path=path, max_edge=params.max_edge)
+        raw = (v, f)
         clock.stop()
 
     clock.start("seeds")
@@ -153,6 +159,8 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
     if n < 3 or stop_after == "sections":
         if n < 3:
             result.summary["note"] = f"only {n} sections: nothing to cluster"
+            if stop_after != "sections":
+                _compose(result, model, raw, params, clock)
         result.timings = {**clock.timings, "total": time.perf_counter() - t_all}
         return result, model
     sp = params.similarity_params()
@@ -169,6 +177,7 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
         result.summary["note"] = "all sections coincide: one set"
         result.labels = np.zeros(n, dtype=np.int64)
         result.sets = build_sets(result, result.labels)
+        _compose(result, model, raw, params, clock)
         result.timings = {**clock.timings, "total": time.perf_counter() - t_all}
         return result, model
     graph = similarity_graph(rsec, sp, desc)
@@ -299,10 +308,28 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
         "silhouette": _silhouette(emb.Y, labels[reps[keep]]),
         "ap_sets": int(len(np.unique(labels_ap[labels_ap >= 0]))),
     })
+    _compose(result, model, raw, params, clock)
     result.timings = {**clock.timings, "total": time.perf_counter() - t_all}
     if progress is not None:
         progress("done", 1.0, "done")
     return result, model
+
+
+def _compose(result, model, raw, params, clock) -> None:
+    """The compose stage: the whole part from extrusion / revolution features (or skipped)."""
+    if not params.compose:
+        return
+    from freecad_pcs.engine.compose import compose, prepare_for_compose
+
+    clock.start("compose")
+    if raw is not None:
+        v, f = prepare_for_compose(*raw)
+    else:
+        v, f = model.vertices, model.faces
+    result.model = compose(v, f, result.sets, params.compose_params, cancel=clock.cancel)
+    result.summary["model_iou_estimate"] = result.model["iou"]
+    result.summary["model_features"] = sum(len(b["features"]) for b in result.model["bodies"])
+    clock.stop()
 
 
 def _silhouette(Y, labels) -> float:

@@ -25,21 +25,71 @@ def hex_to_rgb(h: str) -> tuple:
     return tuple(int(h[k:k + 2], 16) / 255.0 for k in (0, 2, 4))
 
 
-def _mesh_collection(vertices, faces, max_faces=12000, light=(0.3, -0.5, 0.8), alpha=0.35):
+def _mesh_collection(vertices, faces, max_faces=12000, light=(0.3, -0.5, 0.8), alpha=0.35,
+                     rgb=None, face_rgb=None):
+    """A shaded Poly3DCollection; ``rgb`` tints every face, ``face_rgb`` (m, 3) each face."""
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     f = np.asarray(faces)
+    keep = np.arange(len(f))
     if len(f) > max_faces:
         step = int(np.ceil(len(f) / max_faces))
-        f = f[::step]
+        keep = keep[::step]
+    f = f[keep]
     tri = np.asarray(vertices)[f]
     nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     nrm /= np.maximum(np.linalg.norm(nrm, axis=1), 1e-300)[:, None]
     ld = np.asarray(light, dtype=float)
     ld /= np.linalg.norm(ld)
     shade = 0.55 + 0.35 * np.abs(nrm @ ld)
-    col = np.stack([shade, shade, shade, np.full(len(shade), alpha)], axis=1)
+    base = np.ones((len(f), 3))
+    if rgb is not None:
+        base = base * np.asarray(rgb, dtype=float)[None, :]
+    if face_rgb is not None:
+        base = np.asarray(face_rgb, dtype=float)[keep]
+    col = np.concatenate([base * shade[:, None], np.full((len(f), 1), alpha)], axis=1)
     return Poly3DCollection(tri, facecolors=col, edgecolors="none", linewidths=0)
+
+
+def plot_comparison(mesh_v, mesh_f, model_v, model_f, path, unexplained_faces=(), title="",
+                    views=((22, -60), (22, 120)), dpi=100):
+    """The mesh (grey, unexplained faces red) above the built model (blue), same views; PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    mv = np.asarray(mesh_v, dtype=float)
+    lo, hi = mv.min(axis=0), mv.max(axis=0)
+    centre, half = 0.5 * (lo + hi), 0.5 * float((hi - lo).max())
+    face_rgb = np.full((len(mesh_f), 3), 0.85)
+    bad = np.asarray(list(unexplained_faces), dtype=np.int64)
+    if len(bad):
+        face_rgb[bad] = (0.9, 0.15, 0.1)
+    fig = plt.figure(figsize=(5.2 * len(views), 10.0), dpi=dpi)
+    rows = ((mv, mesh_f, dict(face_rgb=face_rgb, alpha=1.0), "mesh (red: not explained)"),
+            (model_v, model_f, dict(rgb=(0.45, 0.65, 1.0), alpha=1.0), "model"))
+    for r, (v, f, style, label) in enumerate(rows):
+        for k, (elev, azim) in enumerate(views):
+            ax = fig.add_subplot(2, len(views), r * len(views) + k + 1, projection="3d")
+            if len(f):
+                ax.add_collection3d(_mesh_collection(v, f, **style))
+            for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
+                setter(c - half, c + half)
+            try:
+                ax.set_box_aspect((1, 1, 1), zoom=1.3)
+            except TypeError:  # matplotlib < 3.6 has no zoom
+                ax.set_box_aspect((1, 1, 1))
+            ax.view_init(elev=elev, azim=azim)
+            ax.set_axis_off()
+            if k == 0:
+                ax.set_title(label, fontsize=9)
+    if title:
+        fig.suptitle(title, fontsize=11)
+    fig.subplots_adjust(left=0.0, right=1.0, top=0.94, bottom=0.0, wspace=0.0, hspace=0.02)
+    fig.savefig(path, bbox_inches="tight", pad_inches=0.05)
+    plt.close(fig)
+    return path
 
 
 def plot_sections(vertices, faces, curves, path, title="", legend=None, views=((22, -60),

@@ -30,6 +30,9 @@ class PcsResult:
     sets : list of dict, one per set (``id``, ``section_ids``, ``kind``, ``params``,
         ``material``, ``ambiguous_with``, ``color``...)
     alternatives : list of dict (``n_sets``, ``silhouette``, ``labels``)
+    model : dict or None
+        The whole-part composition (MODEL block: bodies of ordered add / cut features), or
+        None when the compose stage did not run.
     """
 
     mesh: dict
@@ -41,6 +44,7 @@ class PcsResult:
     alternatives: list = field(default_factory=list)
     timings: dict = field(default_factory=dict)
     summary: dict = field(default_factory=dict)
+    model: dict | None = None
 
     def __post_init__(self):
         n = len(self.sections)
@@ -65,6 +69,8 @@ class PcsResult:
             "alternatives": _clean(self.alternatives),
             "summary": _clean(self.summary),
         }
+        if self.model is not None:
+            doc["model"] = _clean(self.model)
         if include_timings:
             doc["timings"] = {k: round(float(v), 4) for k, v in self.timings.items()}
         return doc
@@ -90,7 +96,8 @@ class PcsResult:
         return cls(mesh=doc.get("mesh", {}), params=doc.get("params", {}), sections=secs,
                    outlier=np.array(outl, dtype=bool), labels=np.array(labs, dtype=np.int64),
                    sets=doc.get("sets", []), alternatives=doc.get("alternatives", []),
-                   timings=doc.get("timings", {}), summary=doc.get("summary", {}))
+                   timings=doc.get("timings", {}), summary=doc.get("summary", {}),
+                   model=doc.get("model"))
 
     @classmethod
     def from_json(cls, text_or_path: str) -> PcsResult:

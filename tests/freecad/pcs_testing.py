@@ -144,7 +144,9 @@ def run_tests(start_dir: str, tier: str, stream=None) -> dict:
     stream = stream or TerminalStream()
     began = time.perf_counter()
     loader = unittest.TestLoader()
-    suite = loader.discover(start_dir, pattern="test_*.py", top_level_dir=start_dir)
+    # PCS_TEST_PATTERN (e.g. test_body.py) runs one file while developing; CI runs them all
+    pattern = os.environ.get("PCS_TEST_PATTERN") or "test_*.py"
+    suite = loader.discover(start_dir, pattern=pattern, top_level_dir=start_dir)
     runner = unittest.TextTestRunner(
         stream=stream, verbosity=2, resultclass=RecordingResult, buffer=False
     )

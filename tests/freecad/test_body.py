@@ -235,6 +235,30 @@ class TestPlate(ModelCase):
             self.assertTrue(f["fully_constrained"], f["name"])
             self.assertTrue(f["sketch"].FullyConstrained)
 
+    def test_second_pad_away_from_the_origin(self):
+        # regression: the side check read the Pad's AddSubShape (feature coordinates) as if it
+        # were in world coordinates, so a second Pad whose sketch plane is not the origin's
+        # (a layer of a real part, sketch at y = -2.25 going +y) was reversed
+        W, H, T = PLATE["W"], PLATE["H"], PLATE["T"]
+        base = extrude(0, "Pad base", "add", plane(), [rect_loop(0.0, 0.0, W, H)], T)
+        for normal, xdir in (((0, 0, 1), (1, 0, 0)), ((0, 1, 0), (1, 0, 0))):
+            with self.subTest(normal=normal):
+                if normal == (0, 0, 1):
+                    # from mid-height of the plate up through its top: adds 20 x 10 x 6
+                    boss = extrude(1, "Pad boss", "add", plane((0, 0, T / 2), normal, xdir),
+                                   [rect_loop(10.0, 10.0, 20.0, 10.0)], T / 2 + 6.0)
+                    feats, extra = [base, boss], 20.0 * 10.0 * 6.0
+                else:
+                    # a plate standing in xz (thickness along y), plane at y = 4
+                    stand = extrude(0, "Pad base", "add", plane((0, 0, 0), normal, xdir),
+                                    [rect_loop(0.0, -H, W, H)], T)
+                    lug = extrude(1, "Pad lug", "add", plane((0, 4.0, 0), normal, xdir),
+                                  [rect_loop(10.0, -20.0, 20.0, 10.0)], 16.0)
+                    feats, extra = [stand, lug], 20.0 * 10.0 * 10.0
+                out = self.build(feats, fresh=True)
+                b = self.assertBodyGood(out, 2)
+                self.assertVolume(b.Shape, W * H * T + extra)
+
     def test_scales(self):
         for s in (1e-3, 1e3):
             with self.subTest(scale=s):

@@ -1,0 +1,108 @@
+"""How much of a real part comes back: ``reconstruct`` on real meshes, figures per part.
+
+    .venv/bin/python benchmarks/eval_real.py [--out DIR] [--parts DIR] [--only NAME ...]
+                                             [--features body|part|sets]
+
+* every mesh of ``../shared/data/meshes/real/`` plus ``rocker-arm.obj`` and ``fandisk.obj``;
+* with ``--parts DIR``: also the FreeCAD-made parts of ``benchmarks/make_cad_parts.py``
+  (``DIR/index.json``), whose exact solids are the ground truth;
+* each is reconstructed end to end (``python -m freecad_pcs reconstruct``: freecadcmd start,
+  engine, build, save, agreement), its report and a picture (mesh with the unexplained regions
+  red, above the built part) written to ``--out`` (default ``out/eval-real``);
+* prints one Markdown table: features built, solids, volumetric IoU with the mesh (measured
+  on the built FreeCAD solid, not the engine's estimate), two-sided RMS deviation in % of the
+  box diagonal, unexplained share of the mesh surface, sketches fully constrained, seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+REPO = os.path.dirname(HERE)
+sys.path.insert(0, REPO)
+
+SHARED = os.path.join(os.path.dirname(REPO), "shared", "data", "meshes")
+
+
+def meshes(parts_dir=None):
+    real = os.path.join(SHARED, "real")
+    out = [(n, os.path.join(real, n)) for n in sorted(os.listdir(real))
+           if n.lower().endswith((".stl", ".obj", ".ply", ".off"))] if os.path.isdir(real) else []
+    out += [(n, os.path.join(SHARED, n)) for n in ("rocker-arm.obj", "fandisk.obj")
+            if os.path.exists(os.path.join(SHARED, n))]
+    if parts_dir:
+        with open(os.path.join(parts_dir, "index.json"), encoding="utf-8") as fh:
+            index = json.load(fh)
+        entries = index["parts"] if isinstance(index, dict) and "parts" in index else index
+        for e in entries:
+            stl = e["stl"] if os.path.isabs(e["stl"]) else os.path.join(parts_dir, e["stl"])
+            out.append((os.path.basename(stl), stl))
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=os.path.join(REPO, "out", "eval-real"))
+    ap.add_argument("--parts", help="folder of make_cad_parts.py output (index.json)")
+    ap.add_argument("--only", nargs="*", help="names to run (substrings)")
+    ap.add_argument("--features", default="body", choices=("body", "part", "sets"))
+    ap.add_argument("--seeds", type=int, default=500)
+    args = ap.parse_args(argv)
+    os.makedirs(args.out, exist_ok=True)
+    from freecad_pcs import headless
+
+    rows = []
+    for name, path in meshes(args.parts):
+        if args.only and not any(s in name for s in args.only):
+            continue
+        stem = os.path.splitext(name)[0]
+        report = os.path.join(args.out, stem + ".json")
+        t = time.perf_counter()
+        code = headless.run_reconstruct(path, os.path.join(args.out, stem + ".FCStd"),
+                                        report=report, seeds=args.seeds,
+                                        features=args.features,
+                                        compare_png=os.path.join(args.out, stem + ".png"))
+        seconds = time.perf_counter() - t
+        rep = {}
+        if code == 0 and os.path.exists(report):
+            with open(report, encoding="utf-8") as fh:
+                rep = json.load(fh)
+        rows.append((name, code, rep, seconds))
+        sys.stdout.flush()
+    print()
+    print("| part | features | solids | IoU | RMS mesh->model / model->mesh (% diag) | "
+          "unexplained | sketches fully constrained | s |")
+    print("|---|---|---|---|---|---|---|---|")
+    ious = []
+    for name, code, rep, seconds in rows:
+        if code != 0:
+            print(f"| {name} | exit {code} | | | | | | {seconds:.1f} |")
+            continue
+        ag = rep.get("agreement") or {}
+        feats = rep.get("features") or []
+        ok = [f for f in feats if f.get("ok")]
+        fc = sum(1 for f in ok if f.get("fully_constrained"))
+        solids = (rep.get("part") or {}).get("solids", 0)
+        iou = ag.get("iou")
+        if iou is not None:
+            ious.append(iou)
+        m2p, p2m = ag.get("mesh_to_model") or {}, ag.get("model_to_mesh") or {}
+        dev = (f"{m2p.get('rms_pct', float('nan')):.2f} / {p2m.get('rms_pct', float('nan')):.2f}"
+               if m2p else "")
+        print(f"| {name} | {len(ok)} of {len(feats)} | {solids} | "
+              f"{iou if iou is None else f'{iou:.3f}'} | {dev} | "
+              f"{100 * ag.get('unexplained_share', 1.0):.1f}% | {fc}/{len(ok)} | "
+              f"{seconds:.1f} |")
+    if ious:
+        print(f"\nmean IoU {sum(ious) / len(ious):.3f} over {len(ious)} parts "
+              f"({len(rows) - len(ious)} without a part)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

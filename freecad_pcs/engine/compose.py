@@ -1,0 +1,846 @@
+"""Whole-part composition: which features make the part, adding or cutting, in which order.
+
+The paper stops at sets of sections and builds the part by hand in CATIA (its Sec. 7.3 and
+Fig. 26: "the features are not automatically merged ... the user can interact directly").
+This stage does that step by the part's agreement with the mesh.
+
+1. **Bodies.** The mesh's connected shells are grouped into bodies (a shell inside another's
+   box belongs to it: a bore exported as its own shell); each body is composed on its own.
+2. **Occupancy.** The mesh's inside on a grid of sample points (:mod:`occupancy`: winding
+   numbers by signed ray crossings, three axes voting), once per body.
+3. **Directions.** Extrusion directions are the axes of great circles of face normals (paper
+   Sec. 3): the axes of the largest clusters of face normals (caps: a plate's faces), the
+   axis of the whole normal distribution's great circle (walls: a shaft), and the directions
+   of the PCS sets (extrusion directions, revolve axes): the sets are evidence, not the answer.
+4. **Candidates per direction.** Breakpoints along the direction are the heights of its cap
+   faces; each slab between breakpoints is sliced whole (:class:`slices.MeshSlicer`: every loop
+   in the plane, outline and holes); a slab whose slices differ (a chamfer, a taper, a scan) is
+   split until they agree or a depth limit. Each slab gives an *add* candidate (its whole
+   region), each outline an *add* candidate over every slab its outline persists through, and
+   each hole a *cut* candidate over every slab it stays empty through (a through-hole spans the
+   part; a pocket only its depth).
+5. **Revolutions.** Where a direction's loops are concentric circles, the mesh is cut by a
+   plane through that axis; the half-profile ``u >= 0`` (radius, height) is an *add* revolve
+   candidate (a tapered cup or a stepped shaft in one feature).
+6. **Selection.** Greedy forward selection over (candidate, role): each step takes the largest
+   gain in IoU; a feature must gain more than ``feature_cost`` (a minimum-description-length
+   view: a part does not become a pile of slivers); then a backward pass drops features whose
+   removal costs less than that. The selection order is the build order (a later add may fill
+   part of an earlier cut, as it would in the CAD tool).
+7. **Designer form.** Through-cuts that lie inside the base outline become holes of the base
+   sketch (one Pad with its holes, as a designer draws it), and cuts of equal depth in one plane
+   are one Pocket with several loops; the IoU is checked unchanged by each rewrite.
+
+Everything is relative to the body's size, so metres, inches and millimetres behave the same.
+The output is the MODEL block of ``docs/result-schema.md``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse import csgraph
+
+from freecad_pcs.engine import occupancy
+from freecad_pcs.engine.slices import MeshSlicer, Raster, frame_of, loop_area, to_2d
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class ComposeParams:
+    """Parameters of the composition (all written to result.json)."""
+
+    n_cells: int = 250_000
+    feature_cost: float = 0.004
+    max_features: int = 40
+    max_directions: int = 4
+    raster_cells: int = 320
+    level_tol: float = 1e-3
+    same_region: float = 0.97
+    max_split_depth: int = 4
+    min_body_share: float = 0.002
+    circle_tol: float = 0.01
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+# --------------------------------------------------------------------------------------------
+# bodies
+# --------------------------------------------------------------------------------------------
+
+
+def face_components(faces: np.ndarray, n_vertices: int) -> list[np.ndarray]:
+    """Face index arrays of the edge-connected components, largest first."""
+    f = np.asarray(faces, dtype=np.int64)
+    m = len(f)
+    # faces sharing a vertex are connected (robust to non-manifold seams)
+    rows = np.repeat(np.arange(m), 3)
+    inc = sparse.coo_matrix((np.ones(3 * m), (rows, f.ravel())), shape=(m, n_vertices)).tocsr()
+    vcomp_graph = inc.T @ inc
+    ncomp, vlab = csgraph.connected_components(vcomp_graph, directed=False)
+    flab = vlab[f[:, 0]]
+    comps = [np.flatnonzero(flab == c) for c in range(ncomp)]
+    comps.sort(key=len, reverse=True)
+    return comps
+
+
+def group_bodies(vertices, faces, comps, min_share: float) -> list[list[np.ndarray]]:
+    """Shells grouped into bodies: a shell whose box lies inside a bigger body's box joins it."""
+    v = np.asarray(vertices)
+    boxes = []
+    for c in comps:
+        pts = v[np.unique(faces[c])]
+        boxes.append((pts.min(axis=0), pts.max(axis=0)))
+    vol = [float(np.prod(np.maximum(hi - lo, 0))) for lo, hi in boxes]
+    order = np.argsort(vol)[::-1]
+    total = max(sum(vol), 1e-300)
+    bodies: list[tuple[np.ndarray, np.ndarray, list]] = []
+    diag = float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
+    eps = 1e-6 * diag
+    for k in order:
+        lo, hi = boxes[k]
+        for blo, bhi, members in bodies:
+            if np.all(lo >= blo - eps) and np.all(hi <= bhi + eps):
+                members.append(comps[k])
+                break
+        else:
+            if vol[k] >= min_share * total or not bodies:
+                bodies.append((lo, hi, [comps[k]]))
+    return [members for _, _, members in bodies]
+
+
+# --------------------------------------------------------------------------------------------
+# directions
+# --------------------------------------------------------------------------------------------
+
+
+def _unit(v):
+    v = np.asarray(v, dtype=np.float64)
+    n = np.linalg.norm(v)
+    return v / n if n > 0 else v
+
+
+def candidate_directions(normals, areas, sets=None, max_directions: int = 4) -> list[dict]:
+    """Extrusion / revolution directions, best first: ``[{"d": (3,), "score", "source"}]``.
+
+    Score = share of the area whose normals are along ``d`` (caps) or across it (walls).
+    """
+    n = np.asarray(normals, dtype=np.float64)
+    a = np.asarray(areas, dtype=np.float64)
+    ok = np.isfinite(n).all(axis=1) & (a > 0)
+    n, a = n[ok], a[ok]
+    total = a.sum()
+    cands = []
+    # largest clusters of face normals (up to sign): caps
+    rest = np.ones(len(n), dtype=bool)
+    pool_idx = np.argsort(a)[::-1][:150]
+    for _ in range(6):
+        idx = pool_idx[rest[pool_idx]]
+        if len(idx) == 0:
+            break
+        c = n[idx]
+        score = (np.abs(c @ n[rest].T) > np.cos(np.radians(3))) @ a[rest]
+        best = int(np.argmax(score))
+        if score[best] < 0.02 * total:
+            break
+        d = c[best]
+        member = rest & (np.abs(n @ d) > np.cos(np.radians(3)))
+        d = _robust_mean_axis(n[member], a[member])
+        cands.append((d, "normals"))
+        rest &= ~member
+    # great circle of all normals: walls of a shaft or a revolved part
+    scatter = (n * a[:, None]).T @ n
+    w, vecs = np.linalg.eigh(scatter)
+    cands.append((vecs[:, 0], "great circle"))
+    for st in sets or []:
+        p = st.get("params") or {}
+        d = p.get("direction") or p.get("axis_direction")
+        if d is not None and st.get("kind") in ("extrusion", "revolve", "helical"):
+            cands.append((np.asarray(d, dtype=float), f"set {st.get('id')}"))
+    out = []
+    for d, src in cands:
+        d = _unit(d)
+        if not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
+            continue
+        d = _canonical_sign(d)
+        dup = [o for o in out if abs(o["d"] @ d) > np.cos(np.radians(4))]
+        if dup:
+            if src not in dup[0]["source"]:
+                dup[0]["source"] += ", " + src
+            continue
+        c = np.abs(n @ d)
+        score = float(a[(c > np.cos(np.radians(3))) | (c < np.sin(np.radians(3)))].sum() / total)
+        out.append({"d": d, "score": score, "source": src})
+    out.sort(key=lambda o: -o["score"])
+    return out[:max_directions]
+
+
+def _robust_mean_axis(n, a):
+    s = (n * a[:, None]).T @ n
+    w, vecs = np.linalg.eigh(s)
+    return vecs[:, -1]
+
+
+def _canonical_sign(d):
+    k = int(np.argmax(np.abs(d)))
+    d = d if d[k] > 0 else -d
+    # snap to a world axis when within 1e-6
+    for ax in range(3):
+        if abs(abs(d[ax]) - 1) < 1e-9:
+            e = np.zeros(3)
+            e[ax] = 1.0
+            return e
+    return d
+
+
+# --------------------------------------------------------------------------------------------
+# candidates
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class Candidate:
+    kind: str  # "extrude" | "revolve"
+    role: str  # "add" | "cut"
+    what: str  # "layer" | "outline" | "hole" | "revolution"
+    direction: int  # index into the direction list
+    t0: float
+    t1: float
+    loops2d: list  # (k, 2) arrays in the direction's frame (u, v) or (r, z)
+    raster: Raster
+    idx: np.ndarray  # grid points inside
+    source: str = ""
+    axis_point: np.ndarray | None = None
+
+
+def _nesting(loops2d) -> list[int]:
+    """Depth of each loop: how many other loops contain its first point (even = outline)."""
+    L = len(loops2d)
+    if L <= 1:
+        return [0] * L
+    p = np.vstack(loops2d)
+    q = np.vstack([np.roll(lp, -1, axis=0) for lp in loops2d])
+    owner = np.repeat(np.arange(L), [len(lp) for lp in loops2d])
+    test = np.array([lp[0] for lp in loops2d])  # (L, 2)
+    x, y = test[:, :1], test[:, 1:2]
+    y0, y1 = p[None, :, 1], q[None, :, 1]
+    cond = (y0 > y) != (y1 > y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xs = p[None, :, 0] + (y - y0) / (y1 - y0) * (q[None, :, 0] - p[None, :, 0])
+    hit = cond & (xs > x)  # (L tests, edges)
+    counts = np.zeros((L, L), dtype=np.int64)
+    for k in range(L):
+        counts[k] = np.bincount(owner[hit[k]], minlength=L)
+    inside = (counts % 2 == 1)
+    np.fill_diagonal(inside, False)
+    return inside.sum(axis=1).astype(int).tolist()
+
+
+def simplify_loop(p, tol: float) -> np.ndarray:
+    """Ramer-Douglas-Peucker on a closed 2D loop (keeps the two farthest-apart points)."""
+    p = np.asarray(p, dtype=np.float64)
+    if len(p) <= 4:
+        return p
+    # drop repeated points
+    keep = np.ones(len(p), dtype=bool)
+    keep[1:] = np.linalg.norm(np.diff(p, axis=0), axis=1) > 1e-12 * (np.ptp(p, axis=0).max() + 1)
+    p = p[keep]
+    i0 = 0
+    i1 = int(np.argmax(np.linalg.norm(p - p[0], axis=1)))
+    if i1 == 0:
+        return p
+
+    def rdp(q):
+        if len(q) < 3:
+            return [0, len(q) - 1]
+        a, b = q[0], q[-1]
+        ab = b - a
+        L = np.linalg.norm(ab)
+        if L == 0:
+            dist = np.linalg.norm(q - a, axis=1)
+        else:
+            dist = np.abs(ab[0] * (q[:, 1] - a[1]) - ab[1] * (q[:, 0] - a[0])) / L
+        k = int(np.argmax(dist))
+        if dist[k] <= tol:
+            return [0, len(q) - 1]
+        left = rdp(q[: k + 1])
+        right = rdp(q[k:])
+        return left[:-1] + [k + j for j in right]
+
+    first = p[i0: i1 + 1]
+    second = np.vstack([p[i1:], p[:1]])
+    ia = rdp(first)
+    ib = rdp(second)
+    idx = [i0 + j for j in ia[:-1]] + [i1 + j for j in ib[:-1]]
+    out = p[idx]
+    return out if len(out) >= 3 else p
+
+
+class _Direction:
+    """Slices and layers of one body along one direction."""
+
+    def __init__(self, index, d, body, params: ComposeParams):
+        self.index = index
+        self.e1, self.e2, self.d = frame_of(d)
+        self.body = body
+        self.params = params
+        v = body.v
+        self.t_all = v @ self.d
+        self.tmin, self.tmax = float(self.t_all.min()), float(self.t_all.max())
+        uv = np.stack([v @ self.e1, v @ self.e2], axis=1)
+        lo, hi = uv.min(axis=0), uv.max(axis=0)
+        pad = 0.02 * (hi - lo).max()
+        self.frame = Raster.frame(lo - pad, hi + pad, params.raster_cells)
+        self.size = float((hi - lo).max())
+        self.layers = []  # (t0, t1, loops2d, depth, raster)
+
+    def slice_at(self, t):
+        loops, _ = self.body.slicer.loops_from_distances(self.t_all - t)
+        loops2d = [to_2d(p, np.zeros(3), self.e1, self.e2) for p in loops]
+        size = self.size
+        loops2d = [q for q in loops2d if abs(loop_area(q)) > 1e-8 * size * size]
+        return loops2d, self.frame.filled(loops2d)
+
+    def build_layers(self):
+        p = self.params
+        body = self.body
+        ext = self.tmax - self.tmin
+        tol = p.level_tol * ext
+        cap = np.abs(body.fn @ self.d) > 0.999
+        levels = [self.tmin, self.tmax]
+        if cap.any():
+            tc = body.fc[cap] @ self.d
+            w = body.fa[cap]
+            order = np.argsort(tc)
+            tc, w = tc[order], w[order]
+            groups = np.split(np.arange(len(tc)), np.flatnonzero(np.diff(tc) > tol) + 1)
+            for g in groups:
+                if w[g].sum() > 1e-4 * body.area:
+                    levels.append(float(np.average(tc[g], weights=w[g])))
+        levels = np.unique(np.round(np.sort(levels) / tol) * tol) if tol > 0 else levels
+        levels = np.clip(levels, self.tmin, self.tmax)
+        merged = [levels[0]]
+        for lv in levels[1:]:
+            if lv - merged[-1] > 2 * tol:
+                merged.append(lv)
+        merged[-1] = self.tmax
+        merged[0] = self.tmin
+        slabs = []
+        for a, b in zip(merged[:-1], merged[1:]):
+            slabs += self._split(a, b, 0)
+        # merge consecutive layers with the same region
+        layers = []
+        for lay in slabs:
+            if layers and layers[-1][4].iou(lay[4]) >= p.same_region:
+                prev = layers[-1]
+                keep = prev if prev[1] - prev[0] >= lay[1] - lay[0] else lay
+                layers[-1] = (prev[0], lay[1], keep[2], keep[3], keep[4])
+            else:
+                layers.append(lay)
+        self.layers = [lay for lay in layers if lay[4].mask.any()]
+
+    def _split(self, a, b, depth):
+        p = self.params
+        h = b - a
+        probes = [a + 0.15 * h, a + 0.5 * h, a + 0.85 * h]
+        sl = [self.slice_at(t) for t in probes]
+        same = min(sl[0][1].iou(sl[1][1]), sl[1][1].iou(sl[2][1]))
+        if same >= p.same_region or depth >= p.max_split_depth or \
+                h < 4 * p.level_tol * (self.tmax - self.tmin):
+            loops, ras = sl[1]
+            return [(a, b, loops, _nesting(loops), ras)]
+        mid = 0.5 * (a + b)
+        return self._split(a, mid, depth + 1) + self._split(mid, b, depth + 1)
+
+    # occupancy of an extrusion candidate on the body's grid points
+    def _prepare_points(self):
+        pts = self.body.points
+        t = pts @ self.d
+        self._order = np.argsort(t, kind="stable")
+        self._t_sorted = t[self._order]
+        fr = self.frame
+        i = np.floor(((pts @ self.e1) - fr.lo[0]) / fr.step[0]).astype(np.int64)
+        j = np.floor(((pts @ self.e2) - fr.lo[1]) / fr.step[1]).astype(np.int64)
+        nu, nv = fr.mask.shape
+        ok = (i >= 0) & (i < nu) & (j >= 0) & (j < nv)
+        self._cell = np.where(ok, i * nv + j, -1)
+
+    def inside(self, t0, t1, raster: Raster) -> np.ndarray:
+        """Grid points inside the extrusion of ``raster`` (this direction's frame) over t0..t1."""
+        if not hasattr(self, "_order"):
+            self._prepare_points()
+        a = np.searchsorted(self._t_sorted, t0, side="left")
+        b = np.searchsorted(self._t_sorted, t1, side="right")
+        sel = self._order[a:b]
+        cell = self._cell[sel]
+        flat = np.append(raster.mask.ravel(), False)
+        return np.sort(sel[flat[cell]]).astype(np.int64)
+
+    def candidates(self) -> list[Candidate]:
+        p = self.params
+        out = []
+        layers = self.layers
+        outline_fill = []
+        for t0, t1, loops, depth, ras in layers:
+            outer = [q for q, k in zip(loops, depth) if k % 2 == 0 and k == 0]
+            outline_fill.append(self.frame.filled(outer))
+        seen = set()
+        for j, (t0, t1, loops, depth, ras) in enumerate(layers):
+            src = f"slice along ({self.d[0]:.3g}, {self.d[1]:.3g}, {self.d[2]:.3g})"
+            out.append(Candidate("extrude", "add", "layer", self.index, t0, t1, loops, ras,
+                                 self.inside(t0, t1, ras), src))
+            for q, k in zip(loops, depth):
+                fill = self.frame.filled([q])
+                area = fill.mask.sum()
+                if area == 0:
+                    continue
+                if k == 0:
+                    lo, hi = j, j
+                    while lo > 0 and outline_fill[lo - 1].mask[fill.mask].mean() >= p.same_region:
+                        lo -= 1
+                    while hi < len(layers) - 1 and \
+                            outline_fill[hi + 1].mask[fill.mask].mean() >= p.same_region:
+                        hi += 1
+                    role, what = "add", "outline"
+                elif k % 2 == 1:
+                    empty = 1 - p.same_region
+
+                    def is_hole(i):
+                        return (layers[i][4].mask[fill.mask].mean() <= empty
+                                and outline_fill[i].mask[fill.mask].mean() >= p.same_region)
+
+                    def is_air(i):
+                        return i < 0 or i >= len(layers) or \
+                            layers[i][4].mask[fill.mask].mean() <= empty
+                    lo, hi = j, j
+                    while lo > 0 and is_hole(lo - 1):
+                        lo -= 1
+                    while hi < len(layers) - 1 and is_hole(hi + 1):
+                        hi += 1
+                    role, what = "cut", "hole"
+                else:
+                    continue
+                ta, tb = layers[lo][0], layers[hi][1]
+                if what == "hole":
+                    # run out through the faces where the hole opens into air (clean cuts)
+                    pad = 0.01 * (self.tmax - self.tmin)
+                    ta = ta - pad if is_air(lo - 1) else ta
+                    tb = tb + pad if is_air(hi + 1) else tb
+                c = q.mean(axis=0)
+                key = (what, round(ta / (1e-6 + self.tmax - self.tmin), 3),
+                       round(tb / (1e-6 + self.tmax - self.tmin), 3), int(area),
+                       tuple(np.round(c / max(self.frame.step), 0).astype(int)))
+                if key in seen:
+                    continue
+                seen.add(key)
+                out.append(Candidate("extrude", role, what, self.index, ta, tb, [q], fill,
+                                     self.inside(ta, tb, fill), src))
+        return out + self._patterns(out)
+
+    def _patterns(self, cands) -> list[Candidate]:
+        """Equal holes (or bosses) over one range as one candidate: a designer's pattern of
+        holes is one sketch, and each hole alone may explain too little to earn its place."""
+        groups: dict = {}
+        for c in cands:
+            if c.what not in ("hole", "outline") or len(c.loops2d) != 1:
+                continue
+            area = abs(loop_area(c.loops2d[0]))
+            if area <= 0:
+                continue
+            key = (c.what, round(c.t0 / self.size, 4), round(c.t1 / self.size, 4),
+                   round(float(np.log(area)) / 0.03))
+            groups.setdefault(key, []).append(c)
+        out = []
+        for members in groups.values():
+            if len(members) < 2:
+                continue
+            first = members[0]
+            mask = np.zeros_like(first.raster.mask)
+            for c in members:
+                mask |= c.raster.mask
+            ras = Raster(first.raster.lo, first.raster.step, mask)
+            loops = [c.loops2d[0] for c in members]
+            out.append(Candidate("extrude", first.role, first.what + "s", self.index, first.t0,
+                                 first.t1, loops, ras, self.inside(first.t0, first.t1, ras),
+                                 first.source + f", {len(members)} equal"))
+        return out
+
+    def revolve_candidate(self, params: ComposeParams) -> Candidate | None:
+        """A revolution about an axis along this direction, if the loops are concentric circles."""
+        total, circ, centres = 0.0, 0.0, []
+        items = []
+        for t0, t1, loops, depth, ras in self.layers:
+            for q in loops:
+                per = float(np.linalg.norm(np.diff(np.vstack([q, q[:1]]), axis=0), axis=1).sum())
+                total += per * (t1 - t0)
+                items.append((per * (t1 - t0), q))
+        items.sort(key=lambda it: -it[0])
+        for weight, q in items[:60]:
+            per = weight
+            if len(q) < 8:
+                continue
+            if True:
+                c, r, rms = _kasa(q)
+                if np.isfinite(rms) and rms <= params.circle_tol * r:
+                    circ += per
+                    centres.append((c, per))
+        if total <= 0 or circ < 0.5 * total or not centres:
+            return None
+        cs = np.array([c for c, _ in centres])
+        ws = np.array([w for _, w in centres])
+        c = np.average(cs, axis=0, weights=ws)
+        size = self.size
+        if np.average(np.linalg.norm(cs - c, axis=1), weights=ws) > 0.01 * size:
+            return None
+        axis_point = c[0] * self.e1 + c[1] * self.e2
+        # meridian: the plane through the axis spanned by e1 and d (normal e2)
+        loops, _ = self.body.slicer.loops(axis_point, self.e2)
+        half = []
+        for q in loops:
+            q2 = np.stack([(q - axis_point) @ self.e1, q @ self.d], axis=1)
+            h = _clip_half_plane(q2)
+            if h is not None and abs(loop_area(h)) > 0:
+                half.append(h)
+        if not half:
+            return None
+        rz = np.vstack(half)
+        lo = np.array([0.0, self.tmin])
+        hi = np.array([rz[:, 0].max(), self.tmax])
+        pad = 0.02 * (hi - lo).max()
+        ras = Raster.frame(lo - pad, hi + pad, params.raster_cells).filled(half)
+        pts = self.body.points
+        rel = pts - axis_point
+        z = rel @ self.d
+        r = np.linalg.norm(rel - z[:, None] * self.d, axis=1)
+        idx = np.flatnonzero(ras.contains(np.stack([r, z], axis=1)))
+        cand = Candidate("revolve", "add", "revolution", self.index, self.tmin, self.tmax, half,
+                         ras, idx, "concentric circles")
+        cand.axis_point = axis_point
+        return cand
+
+
+def _kasa(q) -> tuple[np.ndarray, float, float]:
+    """Algebraic circle fit: centre (2,), radius, RMS radial residual."""
+    x, y = q[:, 0] - q[:, 0].mean(), q[:, 1] - q[:, 1].mean()
+    A = np.stack([x, y, np.ones_like(x)], axis=1)
+    b = x * x + y * y
+    try:
+        sol = np.linalg.solve(A.T @ A, A.T @ b)
+    except np.linalg.LinAlgError:
+        return np.zeros(2), 0.0, float("inf")
+    cx, cy = 0.5 * sol[0], 0.5 * sol[1]
+    r2 = sol[2] + cx * cx + cy * cy
+    if not r2 > 0:
+        return np.zeros(2), 0.0, float("inf")
+    r = float(np.sqrt(r2))
+    res = np.hypot(x - cx, y - cy) - r
+    c = np.array([cx + q[:, 0].mean(), cy + q[:, 1].mean()])
+    return c, r, float(np.sqrt(np.mean(res * res)))
+
+
+def _clip_half_plane(q) -> np.ndarray | None:
+    """Sutherland-Hodgman clip of a closed 2D loop to u >= 0; None if nothing is left."""
+    out = []
+    n = len(q)
+    for i in range(n):
+        a, b = q[i], q[(i + 1) % n]
+        ina, inb = a[0] >= 0, b[0] >= 0
+        if ina:
+            out.append(a)
+        if ina != inb:
+            s = a[0] / (a[0] - b[0])
+            x = a + s * (b - a)
+            x[0] = 0.0
+            out.append(x)
+    if len(out) < 3:
+        return None
+    return np.array(out)
+
+
+# --------------------------------------------------------------------------------------------
+# selection
+# --------------------------------------------------------------------------------------------
+
+
+def _evaluate(sequence, cands, occ, n):
+    state = np.zeros(n, dtype=bool)
+    for ci, role in sequence:
+        idx = cands[ci].idx
+        state[idx] = role == "add"
+    return state
+
+
+def select_features(cands, occ, params: ComposeParams):
+    """Greedy forward + backward selection; returns [(candidate index, role, gain)], IoU."""
+    n = len(occ)
+    state = np.zeros(n, dtype=bool)
+    m_total = int(occ.sum())
+    inter, union = 0, m_total
+    seq = []
+    used = set()
+    for _ in range(params.max_features):
+        best = None
+        cur = inter / union if union else 1.0
+        for ci, c in enumerate(cands):
+            if ci in used or len(c.idx) == 0:
+                continue
+            if c.role == "cut" and not seq:
+                continue
+            o = occ[c.idx]
+            s = state[c.idx]
+            if c.role == "add":
+                ni = inter + int(np.count_nonzero(o & ~s))
+                nu = union + int(np.count_nonzero(~o & ~s))
+            else:
+                ni = inter - int(np.count_nonzero(o & s))
+                nu = union - int(np.count_nonzero(~o & s))
+            gain = (ni / nu if nu else 1.0) - cur
+            if best is None or gain > best[0]:
+                best = (gain, ci, ni, nu)
+        if best is None or best[0] <= params.feature_cost:
+            break
+        gain, ci, inter, union = best
+        c = cands[ci]
+        state[c.idx] = c.role == "add"
+        seq.append([ci, c.role, float(gain)])
+        used.add(ci)
+    # backward: drop features that do not earn their place in the final model
+    changed = True
+    while changed and len(seq) > 1:
+        changed = False
+        full = occupancy.iou(_evaluate([(s[0], s[1]) for s in seq], cands, occ, n), occ)
+        for k in range(len(seq)):
+            rest = [(s[0], s[1]) for j, s in enumerate(seq) if j != k]
+            if not rest or cands[rest[0][0]].role != "add":
+                continue
+            without = occupancy.iou(_evaluate(rest, cands, occ, n), occ)
+            if full - without < params.feature_cost:
+                seq.pop(k)
+                changed = True
+                break
+    final = _evaluate([(s[0], s[1]) for s in seq], cands, occ, n)
+    return seq, occupancy.iou(final, occ), final
+
+
+# --------------------------------------------------------------------------------------------
+# the stage
+# --------------------------------------------------------------------------------------------
+
+
+class _Body:
+    def __init__(self, v, f, comps, params):
+        fidx = np.concatenate(comps)
+        used, local = np.unique(f[fidx], return_inverse=True)
+        self.f = local.reshape(-1, 3)
+        self.v = v[used]
+        v = self.v
+        tri = v[self.f]
+        cr = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        self.fa = 0.5 * np.linalg.norm(cr, axis=1)
+        self.fn = cr / np.maximum(2 * self.fa, 1e-300)[:, None]
+        self.fc = tri.mean(axis=1)
+        self.area = float(self.fa.sum())
+        self.lo, self.hi = self.v.min(axis=0), self.v.max(axis=0)
+        self.diag = float(np.linalg.norm(self.hi - self.lo))
+        self.grid = occupancy.make_grid(self.lo, self.hi, params.n_cells)
+        self.points = self.grid.points()
+        # local face indices per shell for the parity rule
+        offs = np.cumsum([0] + [len(c) for c in comps])
+        shells = [np.arange(offs[i], offs[i + 1]) for i in range(len(comps))]
+        self.occ = occupancy.mesh_occupancy(v, self.f, self.grid, shells)
+        self.slicer = MeshSlicer(v, self.f)
+
+
+def prepare_for_compose(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
+    """Validated, cleaned, consistently wound arrays of the *input* mesh (no refinement: the
+    exact vertices of a CAD export are what the slices should run through)."""
+    from freecad_pcs.engine import meshprep
+
+    v, f = meshprep.validate_arrays(vertices, faces)
+    v, f, _, _ = meshprep.clean_arrays(v, f)
+    f, _ = meshprep.orient_faces(v, f)
+    return v, f
+
+
+def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
+            cancel=None) -> dict:
+    """Compose the mesh's bodies from extrusion and revolution features; the MODEL block.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+        Consistently wound per shell (:func:`prepare_for_compose`).
+    sets : list of SET dicts, optional (their directions join the candidate directions)
+    params : ComposeParams, optional
+    cancel : callable() -> bool, optional; checked between bodies and directions
+
+    Raises
+    ------
+    Cancelled
+        When ``cancel()`` returns True.
+    """
+    from freecad_pcs.engine.types import Cancelled
+
+    def check():
+        if cancel is not None and cancel():
+            raise Cancelled("cancelled while composing")
+
+    params = params or ComposeParams()
+    t_start = time.perf_counter()
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    if len(f) == 0:
+        raise ValueError("mesh has no faces")
+    comps = face_components(f, len(v))
+    groups = group_bodies(v, f, comps, params.min_body_share)
+    bodies_out = []
+    fid = 0
+    total_inter, total_union = 0, 0
+    for bi, shells in enumerate(groups):
+        check()
+        body = _Body(v, f, shells, params)
+        if not body.occ.any():
+            log.info("body %d: no inside found (open shell?)", bi)
+            bodies_out.append({"id": bi, "features": [], "iou": 0.0,
+                               "note": "no enclosed volume found"})
+            continue
+        dirs = candidate_directions(body.fn, body.fa, sets, params.max_directions)
+        cands = []
+        dir_objs = []
+        for k, dd in enumerate(dirs):
+            check()
+            D = _Direction(k, dd["d"], body, params)
+            D.build_layers()
+            dir_objs.append(D)
+            cands += D.candidates()
+            rev = D.revolve_candidate(params)
+            if rev is not None:
+                cands.append(rev)
+        seq, score, state = select_features(cands, body.occ, params)
+        feats = _designer_form(seq, cands, dir_objs, body, params)
+        # the final IoU after the rewrites (they must not change it materially)
+        feats_iou = score
+        total_inter += int(np.count_nonzero(state & body.occ))
+        total_union += int(np.count_nonzero(state | body.occ))
+        for ft in feats:
+            ft["id"] = fid
+            fid += 1
+        bodies_out.append({"id": bi, "features": feats, "iou": float(feats_iou),
+                           "directions": [{"d": dd["d"].tolist(), "score": dd["score"],
+                                           "source": dd["source"]} for dd in dirs],
+                           "candidates": len(cands),
+                           "grid": list(body.grid.shape)})
+    return {"version": 1, "bodies": bodies_out,
+            "iou": float(total_inter / total_union) if total_union else 0.0,
+            "params": params.as_dict(), "seconds": time.perf_counter() - t_start}
+
+
+def _designer_form(seq, cands, dirs, body, params) -> list[dict]:
+    """FEATURE dicts in build order; through-holes into the base sketch, equal pockets joined."""
+    from freecad_pcs.engine.profiles import fit_primitive
+
+    items = []
+    for ci, role, gain in seq:
+        c = cands[ci]
+        items.append({"c": c, "role": role, "gain": gain, "loops": [np.asarray(q) for q in
+                                                                    c.loops2d]})
+    # through-holes of the base: a cut after the base whose range covers it, along its direction,
+    # inside its outline, and not touched by any other add
+    if items and items[0]["c"].kind == "extrude":
+        base = items[0]
+        bc = base["c"]
+        others_add = np.zeros(len(body.occ), dtype=bool)
+        for it in items[1:]:
+            if it["role"] == "add":
+                others_add[it["c"].idx] = True
+        keep = [base]
+        for it in items[1:]:
+            c = it["c"]
+            if (it["role"] == "cut" and c.kind == "extrude" and c.direction == bc.direction
+                    and c.t0 <= bc.t0 + 1e-9 and c.t1 >= bc.t1 - 1e-9
+                    and not others_add[c.idx].any()
+                    and bc.raster.mask[c.raster.mask].mean() >= 0.98 and bc.what != "layer"):
+                base["loops"] += it["loops"]
+                base["gain"] += it["gain"]
+                continue
+            keep.append(it)
+        items = keep
+    # pockets of equal range in one direction become one feature (consecutive in the order)
+    joined = []
+    for it in items:
+        prev = joined[-1] if joined else None
+        c = it["c"]
+        if (prev is not None and it["role"] == "cut" and prev["role"] == "cut"
+                and c.kind == "extrude" and prev["c"].kind == "extrude"
+                and c.direction == prev["c"].direction and abs(c.t0 - prev["c"].t0) < 1e-9
+                and abs(c.t1 - prev["c"].t1) < 1e-9):
+            prev["loops"] += it["loops"]
+            prev["gain"] += it["gain"]
+            continue
+        joined.append(it)
+    feats = []
+    n_pad = n_pocket = 0
+    for k, it in enumerate(joined):
+        c = it["c"]
+        D = dirs[c.direction]
+        size = D.size
+        loops = []
+        for q in it["loops"]:
+            qs = simplify_loop(q, 2e-4 * size)
+            prim = None
+            try:
+                prim = fit_primitive(qs, closed=True)
+            except (ValueError, np.linalg.LinAlgError, FloatingPointError):
+                prim = None
+            loops.append({"points2d": qs.tolist(), "primitive": prim})
+        if c.kind == "extrude":
+            origin = c.t0 * D.d
+            plane = {"origin": origin.tolist(), "normal": D.d.tolist(), "xdir": D.e1.tolist()}
+            if it["role"] == "add":
+                name = "Pad base" if k == 0 else f"Pad {_shape_word(loops, 'add')}"
+                n_pad += 1
+            else:
+                name = f"Pocket {_shape_word(loops)}"
+                n_pocket += 1
+            feat = {"name": name, "type": "extrude", "role": it["role"], "plane": plane,
+                    "loops": loops, "length": float(c.t1 - c.t0)}
+        else:
+            ap = c.axis_point + c.t0 * D.d * 0.0
+            plane = {"origin": ap.tolist(), "normal": (-D.e2).tolist(), "xdir": D.e1.tolist()}
+            name = ("Revolution body" if k == 0 else "Revolution") if it["role"] == "add" \
+                else "Groove"
+            feat = {"name": name, "type": "revolve", "role": it["role"], "plane": plane,
+                    "loops": loops, "angle": 360.0}
+        feat["gain"] = float(it["gain"])
+        feat["source"] = f"{c.what}, {c.source}"
+        feats.append(feat)
+    # unique names
+    count = {}
+    for ft in feats:
+        count[ft["name"]] = count.get(ft["name"], 0) + 1
+    seen = {}
+    for ft in feats:
+        if count[ft["name"]] > 1:
+            seen[ft["name"]] = seen.get(ft["name"], 0) + 1
+            ft["name"] = f"{ft['name']} {seen[ft['name']]}"
+    return feats
+
+
+def _shape_word(loops, role: str = "cut") -> str:
+    prims = [lp.get("primitive") or {} for lp in loops]
+    if prims and all(p.get("type") == "circle" for p in prims):
+        word = "hole" if role == "cut" else "boss"
+        return word + ("s" if len(prims) > 1 else "")
+    names = {p.get("name") for p in prims}
+    if names == {"rectangle"}:
+        return "rectangle"
+    if names == {"slot"}:
+        return "slot"
+    return "profile"

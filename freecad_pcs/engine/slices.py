@@ -1,0 +1,270 @@
+"""Whole planar slices of a mesh as closed loops, and planar regions as rasters.
+
+A PCS is the connected piece of a plane's cut through its seed; the whole-part composition
+needs the *whole* cut (every loop in the plane: a plate's outline and each of its holes), as
+the extrusion profile of a prismatic part is that whole loop set (paper Sec. 3: a great circle
+of normals, the direction an extrusion runs).
+
+* :class:`MeshSlicer` keeps a mesh's edge topology and cuts it by any plane: the crossed edges
+  are the loop points, each crossed face joins its two crossed edges, and following those joins
+  gives closed loops (and open chains where the mesh has holes). Signed distances ``d = 0``
+  count as positive, so a vertex on the plane is no special case.
+* :class:`Raster` is a region of a plane (even-odd rule over loops: an outline with its holes)
+  filled on a regular 2D grid by scanlines, for containment tests of many points and for
+  comparing regions (2D IoU).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse import csgraph
+
+
+def frame_of(direction) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """An orthonormal frame ``(e1, e2, n)`` with ``n`` the unit ``direction``, e1 x e2 = n.
+
+    ``e1`` is the world axis least aligned with ``n`` projected on the plane, so a plane across
+    a world axis gets world axes as its sketch axes.
+    """
+    n = np.asarray(direction, dtype=np.float64)
+    norm = np.linalg.norm(n)
+    if not norm > 0:
+        raise ValueError(f"zero direction {direction!r}")
+    n = n / norm
+    axes = np.eye(3)
+    k = int(np.argmin(np.abs(axes @ n)))
+    # prefer x, then y, as the sketch's u axis when they are (nearly) across n
+    for cand in (0, 1, 2):
+        if abs(n[cand]) < 0.9:
+            k = cand
+            break
+    e1 = axes[k] - (axes[k] @ n) * n
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(n, e1)
+    return e1, e2, n
+
+
+class MeshSlicer:
+    """Cut one mesh by many planes.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    """
+
+    def __init__(self, vertices, faces):
+        from freecad_pcs.engine.meshprep import edge_topology
+
+        self.v = np.asarray(vertices, dtype=np.float64)
+        self.f = np.asarray(faces, dtype=np.int64)
+        self.edges, self.face_edges, _, _ = edge_topology(self.f, len(self.v))
+
+    def loops(self, origin, normal, min_points: int = 3) -> tuple[list, list]:
+        """Closed loops and open chains of the cut by the plane through ``origin``.
+
+        On a consistently wound mesh each crossed face leads from the edge where its winding
+        leaves the positive side to the edge where it comes back, so every loop point has one
+        successor and the loops are the cycles of that map (all loops run the same way round).
+
+        Returns
+        -------
+        loops : list of (k, 3) float (closed, last point not repeated)
+        chains : list of (k, 3) float (open: the mesh has a boundary or a seam there)
+        """
+        n = np.asarray(normal, dtype=np.float64)
+        d = (self.v - np.asarray(origin, dtype=np.float64)) @ n
+        return self.loops_from_distances(d, min_points)
+
+    def loops_from_distances(self, d, min_points: int = 3) -> tuple[list, list]:
+        """As :meth:`loops`, given every vertex's signed distance ``d`` to the plane."""
+        pos = d >= 0
+        ea, eb = self.edges[:, 0], self.edges[:, 1]
+        crossed = pos[ea] != pos[eb]
+        if not crossed.any():
+            return [], []
+        fe = self.face_edges
+        P = pos[self.f]
+        down = P & ~np.roll(P, -1, axis=1)  # edge k runs from vertex k (+) to vertex k+1 (-)
+        up = ~P & np.roll(P, -1, axis=1)
+        hit = down.any(axis=1)
+        if not hit.any():
+            return [], []
+        ids = np.flatnonzero(crossed)
+        node = np.full(len(self.edges), -1, dtype=np.int64)
+        node[ids] = np.arange(len(ids))
+        rows = np.flatnonzero(hit)
+        src = node[fe[rows, np.argmax(down[rows], axis=1)]]
+        dst = node[fe[rows, np.argmax(up[rows], axis=1)]]
+        da, db = d[ea[ids]], d[eb[ids]]
+        t = da / (da - db)
+        pts = self.v[ea[ids]] + t[:, None] * (self.v[eb[ids]] - self.v[ea[ids]])
+        m = len(ids)
+        nxt = np.full(m, -1, dtype=np.int64)
+        nxt[src] = dst
+        indeg = np.bincount(dst, minlength=m)
+        outdeg = np.bincount(src, minlength=m)
+        if indeg.max(initial=0) > 1 or outdeg.max(initial=0) > 1:
+            return self._loops_undirected(src, dst, pts, min_points)
+        nx = nxt.tolist()
+        seen = bytearray(m)
+        loops, chains = [], []
+        # chains first: start where nothing leads in
+        starts = np.flatnonzero((indeg == 0) & (outdeg == 1)).tolist()
+        for s0 in starts + list(range(m)):
+            if seen[s0]:
+                continue
+            path = []
+            cur = s0
+            while cur >= 0 and not seen[cur]:
+                seen[cur] = 1
+                path.append(cur)
+                cur = nx[cur]
+            if len(path) < min_points:
+                continue
+            closed = cur == s0
+            (loops if closed else chains).append(pts[path])
+        return loops, chains
+
+    @staticmethod
+    def _loops_undirected(a, b, pts, min_points):
+        """Fallback for inconsistently wound or non-manifold meshes: follow joins either way."""
+        m = len(pts)
+        adj = sparse.coo_matrix((np.ones(len(a)), (a, b)), shape=(m, m)).tocsr()
+        adj = adj + adj.T
+        deg = np.asarray((adj > 0).sum(axis=1)).ravel()
+        ncomp, comp = csgraph.connected_components(adj, directed=False)
+        nbr = [[] for _ in range(m)]
+        for x, y in zip(a.tolist(), b.tolist()):
+            nbr[x].append(y)
+            nbr[y].append(x)
+        loops, chains = [], []
+        order = np.argsort(comp, kind="stable")
+        starts = np.searchsorted(comp[order], np.arange(ncomp + 1))
+        for c in range(ncomp):
+            members = order[starts[c]:starts[c + 1]]
+            if len(members) < min_points:
+                continue
+            ends = members[deg[members] == 1]
+            closed = len(ends) == 0 and np.all(deg[members] == 2)
+            start = int(ends[0]) if len(ends) else int(members[0])
+            path = [start]
+            prev, cur = -1, start
+            seen = {start}
+            while True:
+                nxt = [y for y in nbr[cur] if y != prev and y not in seen]
+                if not nxt:
+                    break
+                prev, cur = cur, nxt[0]
+                seen.add(cur)
+                path.append(cur)
+            if len(path) < min_points:
+                continue
+            (loops if closed and len(path) == len(members) else chains).append(pts[path])
+        return loops, chains
+
+
+def to_2d(points, origin, e1, e2) -> np.ndarray:
+    p = np.asarray(points, dtype=np.float64) - np.asarray(origin, dtype=np.float64)
+    return np.stack([p @ e1, p @ e2], axis=1)
+
+
+def loop_area(p2) -> float:
+    """Signed area of a closed 2D polyline (counter-clockwise positive)."""
+    p = np.asarray(p2, dtype=np.float64)
+    x, y = p[:, 0], p[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+@dataclass
+class Raster:
+    """A planar region sampled on a regular grid of points ``lo + (index + 0.5) * step``.
+
+    Attributes
+    ----------
+    lo : (2,) float
+    step : (2,) float
+    mask : (nu, nv) bool
+    """
+
+    lo: np.ndarray
+    step: np.ndarray
+    mask: np.ndarray
+
+    @classmethod
+    def empty_like(cls, other: "Raster") -> "Raster":
+        return cls(other.lo, other.step, np.zeros_like(other.mask))
+
+    @classmethod
+    def frame(cls, lo, hi, cells: int = 320) -> "Raster":
+        """An empty raster over ``lo .. hi`` with about ``cells`` cells on the longer side."""
+        lo = np.asarray(lo, dtype=np.float64)
+        hi = np.asarray(hi, dtype=np.float64)
+        ext = np.maximum(hi - lo, 1e-12)
+        h = ext.max() / cells
+        shape = np.maximum(np.ceil(ext / h).astype(int), 4)
+        step = ext / shape
+        return cls(lo, step, np.zeros(tuple(shape), dtype=bool))
+
+    def filled(self, loops) -> "Raster":
+        """A new raster of the same frame: the even-odd region of ``loops`` ((k, 2) arrays)."""
+        nu, nv = self.mask.shape
+        loops = [np.asarray(p, dtype=np.float64) for p in loops if len(p) >= 3]
+        mask = np.zeros((nu, nv), dtype=bool)
+        if not loops:
+            return Raster(self.lo, self.step, mask)
+        allp = np.vstack(loops)
+        # only the window of the loops' box is filled (a small hole costs its own size)
+        i_lo = max(int(np.floor((allp[:, 0].min() - self.lo[0]) / self.step[0])) - 1, 0)
+        i_hi = min(int(np.ceil((allp[:, 0].max() - self.lo[0]) / self.step[0])) + 1, nu)
+        j_lo = max(int(np.floor((allp[:, 1].min() - self.lo[1]) / self.step[1])) - 1, 0)
+        j_hi = min(int(np.ceil((allp[:, 1].max() - self.lo[1]) / self.step[1])) + 1, nv)
+        if i_hi <= i_lo or j_hi <= j_lo:
+            return Raster(self.lo, self.step, mask)
+        wu, wv = i_hi - i_lo, j_hi - j_lo
+        acc = np.zeros((wu + 1, wv), dtype=np.int8)
+        vs = self.lo[1] + (np.arange(j_lo, j_hi) + 0.5) * self.step[1]
+        p = allp
+        q = np.vstack([np.roll(lp, -1, axis=0) for lp in loops])
+        y0, y1 = p[:, 1], q[:, 1]
+        lo_y, hi_y = np.minimum(y0, y1), np.maximum(y0, y1)
+        # rows whose v lies in [lo_y, hi_y): half-open so shared vertices count once
+        j0 = np.ceil((lo_y - self.lo[1]) / self.step[1] - 0.5).astype(np.int64) - j_lo
+        j1 = np.ceil((hi_y - self.lo[1]) / self.step[1] - 0.5).astype(np.int64) - 1 - j_lo
+        j0 = np.maximum(j0, 0)
+        j1 = np.minimum(j1, wv - 1)
+        cnt = np.maximum(j1 - j0 + 1, 0)
+        if cnt.sum():
+            eid = np.repeat(np.arange(len(p)), cnt)
+            row = j0[eid] + (np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt))
+            v = vs[row]
+            s = (v - y0[eid]) / (y1[eid] - y0[eid])
+            x = p[eid, 0] + s * (q[eid, 0] - p[eid, 0])
+            i = np.ceil((x - self.lo[0]) / self.step[0] - 0.5).astype(np.int64) - i_lo
+            i = np.clip(i, 0, wu)
+            np.add.at(acc, (i, row), 1)
+            mask[i_lo:i_hi, j_lo:j_hi] = (np.cumsum(acc[:wu], axis=0) % 2).astype(bool)
+        return Raster(self.lo, self.step, mask)
+
+    @property
+    def area(self) -> float:
+        return float(self.mask.sum() * self.step[0] * self.step[1])
+
+    def contains(self, uv) -> np.ndarray:
+        """(k,) bool: whether each (u, v) point lies in the region (nearest raster cell)."""
+        uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+        i = np.floor((uv[:, 0] - self.lo[0]) / self.step[0]).astype(np.int64)
+        j = np.floor((uv[:, 1] - self.lo[1]) / self.step[1]).astype(np.int64)
+        nu, nv = self.mask.shape
+        ok = (i >= 0) & (i < nu) & (j >= 0) & (j < nv)
+        out = np.zeros(len(uv), dtype=bool)
+        out[ok] = self.mask[i[ok], j[ok]]
+        return out
+
+    def iou(self, other: "Raster") -> float:
+        a, b = self.mask, other.mask
+        union = np.count_nonzero(a | b)
+        return 1.0 if union == 0 else np.count_nonzero(a & b) / union

@@ -1,0 +1,226 @@
+"""Whole-part composition: occupancy, whole slices, candidates, selection (engine/compose.py)."""
+
+import json
+
+import manifold3d as mf
+import numpy as np
+import pytest
+import trimesh
+from conftest import shared_mesh
+from numpy.testing import assert_allclose
+
+from freecad_pcs.engine import compose, occupancy, slices
+
+
+def arrays(m):
+    mesh = m.to_mesh()
+    return np.asarray(mesh.vert_properties)[:, :3].astype(float), np.asarray(mesh.tri_verts)
+
+
+def plate_part():
+    """100 x 60 x 10 plate, four 8 mm through-holes, a 40 x 20 x 5 pocket, a 12 mm boss."""
+    m = mf.Manifold.cube([100, 60, 10])
+    for x, y in [(10, 10), (90, 10), (10, 50), (90, 50)]:
+        m = m - mf.Manifold.cylinder(30, 4, 4, 32).translate([x, y, -10])
+    m = m - mf.Manifold.cube([40, 20, 10]).translate([45, 20, 5])
+    m = m + mf.Manifold.cylinder(15, 6, 6, 32).translate([22, 30, 10])
+    return arrays(m)
+
+
+def cup_part():
+    prof = [[0, 0], [20, 0], [25, 40], [22, 40], [18, 3], [0, 3]]
+    return arrays(mf.Manifold.revolve(mf.CrossSection([prof]), 48))
+
+
+def composed(v, f, **kw):
+    v, f = compose.prepare_for_compose(v, f)
+    return compose.compose(v, f, params=compose.ComposeParams(**kw))
+
+
+# -- occupancy ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("make, volume", [
+    (lambda: trimesh.creation.box((10, 20, 3)), 600.0),
+    (lambda: trimesh.creation.cylinder(5, 12, sections=64), None),
+    (lambda: trimesh.creation.icosphere(4, radius=2.0), None),
+])
+def test_occupancy_volume(make, volume):
+    m = make()
+    grid = occupancy.make_grid(m.bounds[0], m.bounds[1], 400_000)
+    occ = occupancy.mesh_occupancy(m.vertices, m.faces, grid)
+    expected = m.volume if volume is None else volume
+    assert_allclose(occ.sum() * grid.cell_volume, expected, rtol=0.06)
+
+
+def test_occupancy_thin_plate_has_cells_through_its_thickness():
+    # a 356 x 3 x 356 tray: every axis gets at least min_cells cells
+    m = trimesh.creation.box((356, 3, 356))
+    grid = occupancy.make_grid(m.bounds[0], m.bounds[1], 100_000, min_cells=12)
+    assert min(grid.shape) >= 12
+    occ = occupancy.mesh_occupancy(m.vertices, m.faces, grid)
+    assert_allclose(occ.sum() * grid.cell_volume, 356 * 3 * 356, rtol=0.1)
+
+
+def test_occupancy_survives_a_hole_in_the_mesh():
+    # one triangle missing spoils the rays of one axis only: the 2-of-3 vote keeps the answer
+    m = trimesh.creation.box((10, 10, 10))
+    grid = occupancy.make_grid(m.bounds[0], m.bounds[1], 50_000)
+    full = occupancy.mesh_occupancy(m.vertices, m.faces, grid)
+    holed = occupancy.mesh_occupancy(m.vertices, m.faces[1:], grid)
+    assert occupancy.iou(full, holed) > 0.97
+
+
+def test_nested_shells_count_by_parity():
+    outer = trimesh.creation.cylinder(10, 20, sections=48)
+    inner = trimesh.creation.cylinder(6, 30, sections=48)  # a bore shell through it, outward
+    v = np.vstack([outer.vertices, inner.vertices])
+    f = np.vstack([outer.faces, inner.faces + len(outer.vertices)])
+    shells = compose.face_components(f, len(v))
+    grid = occupancy.make_grid(v.min(axis=0), v.max(axis=0), 200_000)
+    occ = occupancy.mesh_occupancy(v, f, grid, shells)
+    tube = np.pi * (10 ** 2 - 6 ** 2) * 20
+    # the bore shell is longer than the tube: where it sticks out it counts as material
+    stub = np.pi * 6 ** 2 * 10
+    assert_allclose(occ.sum() * grid.cell_volume, tube + stub, rtol=0.06)
+
+
+def test_agreement_of_two_boxes():
+    a = trimesh.creation.box((10, 10, 10))
+    b = trimesh.creation.box((10, 10, 11))
+    r = occupancy.agreement(a.vertices, a.faces, b.vertices, b.faces)
+    assert_allclose(r["iou"], 10 / 11, atol=0.01)
+    assert_allclose(r["mesh_to_model"]["max"], 0.5, atol=1e-6)
+    assert_allclose(r["model_to_mesh"]["max"], 0.5, atol=1e-6)
+    # top and bottom of the mesh (1/3 of its area) are 0.5 from the model: unexplained
+    assert_allclose(r["unexplained_share"], 1 / 3, atol=0.03)
+    same = occupancy.agreement(a.vertices, a.faces, a.vertices, a.faces)
+    assert same["iou"] == pytest.approx(1.0)
+    assert same["mesh_to_model"]["max"] < 1e-9 and same["unexplained_share"] == 0.0
+
+
+def test_point_triangle_distance_against_brute_force(rng):
+    tri = rng.normal(size=(200, 3, 3))
+    p = rng.normal(size=(200, 3)) * 2
+    d = occupancy._point_triangle_distance(p, tri[:, 0], tri[:, 1], tri[:, 2])
+    # brute force: a fine barycentric grid over each triangle
+    s = np.linspace(0, 1, 161)
+    u, w = np.meshgrid(s, s)
+    ok = u + w <= 1
+    u, w = u[ok], w[ok]
+    for k in range(0, 200, 20):
+        a, b, c = tri[k]
+        pts = a + u[:, None] * (b - a) + w[:, None] * (c - a)
+        brute = np.linalg.norm(pts - p[k], axis=1).min()
+        assert d[k] <= brute + 1e-12
+        assert d[k] >= brute - 0.02 * np.linalg.norm(b - a)
+
+
+# -- slices ---------------------------------------------------------------------------------
+
+
+def test_slice_loops_of_an_annulus_and_a_box():
+    ring = trimesh.creation.annulus(2, 5, 10, sections=64)
+    loops, chains = slices.MeshSlicer(ring.vertices, ring.faces).loops([0, 0, 0], [0, 0, 1])
+    assert len(loops) == 2 and not chains
+    areas = sorted(abs(slices.loop_area(q[:, :2])) for q in loops)
+    assert_allclose(areas, [np.pi * 4 * 0.9984, np.pi * 25 * 0.9984], rtol=2e-3)
+    # on a consistently wound mesh the material is on the same side of every loop's direction
+    # of travel: the outline and the hole run opposite ways round
+    signs = [np.sign(slices.loop_area(q[:, :2])) for q in loops]
+    assert signs[0] == -signs[1]
+    box = trimesh.creation.box((2, 3, 4))
+    loops, _ = slices.MeshSlicer(box.vertices, box.faces).loops([0, 0, 0.3], [0, 0, 1])
+    assert len(loops) == 1
+    assert_allclose(abs(slices.loop_area(loops[0][:, :2])), 6.0, rtol=1e-9)
+
+
+def test_raster_even_odd_fill():
+    sq = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float)
+    hole = np.array([[3, 3], [3, 7], [7, 7], [7, 3]], float)
+    r = slices.Raster.frame([-1, -1], [11, 11], 600).filled([sq, hole])
+    assert_allclose(r.area, 100 - 16, rtol=0.01)
+    assert r.contains([[1, 1]])[0] and not r.contains([[5, 5]])[0]
+    assert not r.contains([[50, 50]])[0]
+
+
+# -- the composition ------------------------------------------------------------------------
+
+
+def test_plate_is_a_base_pad_with_holes_a_pocket_and_a_boss():
+    m = composed(*plate_part())
+    (body,) = m["bodies"]
+    feats = body["features"]
+    assert body["iou"] > 0.95
+    base = feats[0]
+    assert base["name"] == "Pad base" and base["role"] == "add" and base["type"] == "extrude"
+    assert_allclose(base["length"], 10, rtol=1e-6)
+    # the four through-holes are holes of the base sketch, as a designer draws them
+    circles = [lp for lp in base["loops"] if (lp["primitive"] or {}).get("type") == "circle"]
+    assert len(circles) == 4
+    assert_allclose(sorted(c["primitive"]["radius"] for c in circles), [4] * 4, rtol=0.01)
+    cuts = [f for f in feats if f["role"] == "cut"]
+    adds = [f for f in feats[1:] if f["role"] == "add"]
+    assert len(cuts) == 1 and len(adds) == 1
+    # the pocket is 5 deep (plus the run-out into the air above it)
+    assert 5.0 <= cuts[0]["length"] <= 5.0 + 0.02 * 25
+    assert adds[0]["name"] == "Pad boss"
+
+
+def test_cup_is_one_revolution():
+    m = composed(*cup_part())
+    (body,) = m["bodies"]
+    assert body["iou"] > 0.95
+    assert len(body["features"]) == 1
+    rev = body["features"][0]
+    assert rev["type"] == "revolve" and rev["role"] == "add"
+    pts = np.vstack([lp["points2d"] for lp in rev["loops"]])
+    assert pts[:, 0].min() >= 0  # (r, z): the half profile
+    assert_allclose(pts[:, 0].max(), 25 * np.cos(np.pi / 48), rtol=0.01)
+
+
+@pytest.mark.parametrize("scale", [1e-3, 1e3])
+def test_scale_gives_the_same_features_scaled(scale):
+    v, f = plate_part()
+    a = composed(v, f)
+    b = composed(v * scale, f)
+    fa, fb = a["bodies"][0]["features"], b["bodies"][0]["features"]
+    assert [x["name"] for x in fa] == [x["name"] for x in fb]
+    assert [len(x["loops"]) for x in fa] == [len(x["loops"]) for x in fb]
+    assert_allclose([x.get("length", 0) * scale for x in fa], [x.get("length", 0) for x in fb],
+                    rtol=1e-6)
+    assert_allclose(a["iou"], b["iou"], atol=1e-9)
+
+
+def test_two_separate_parts_are_two_bodies():
+    v1, f1 = arrays(mf.Manifold.cube([10, 10, 10]))
+    v2, f2 = arrays(mf.Manifold.cylinder(10, 3, 3, 32).translate([30, 0, 0]))
+    m = composed(np.vstack([v1, v2]), np.vstack([f1, f2 + len(v1)]))
+    assert len(m["bodies"]) == 2
+    assert all(b["iou"] > 0.9 for b in m["bodies"])
+
+
+def test_same_input_same_model():
+    v, f = plate_part()
+    a, b = composed(v, f), composed(v, f)
+    a.pop("seconds")
+    b.pop("seconds")
+    assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+
+def test_open_shell_gives_a_body_without_features():
+    # a single square sheet encloses nothing: no feature, a note, no crash
+    sheet = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [[0, 1, 2], [0, 2, 3]])
+    m = compose.compose(sheet.vertices, sheet.faces)
+    assert m["bodies"][0]["features"] == [] and "note" in m["bodies"][0]
+
+
+@pytest.mark.parametrize("name, min_iou", [("real/1002_tray_bottom.STL", 0.95),
+                                           ("real/ADIS16480.STL", 0.95),
+                                           ("real/round.stl", 0.95)])
+def test_real_cad_exports(name, min_iou):
+    from freecad_pcs.engine.meshprep import load_mesh_arrays
+
+    m = composed(*load_mesh_arrays(shared_mesh(name)))
+    assert m["iou"] >= min_iou
+    assert m["bodies"][0]["features"][0]["name"] in ("Pad base", "Revolution body")
