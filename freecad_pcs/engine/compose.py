@@ -126,9 +126,14 @@ def _unit(v):
     return v / n if n > 0 else v
 
 
-def candidate_directions(normals, areas, sets=None, max_directions: int = 4) -> list[dict]:
+def candidate_directions(normals, areas, extra=(), max_directions: int = 4,
+                         max_extra: int = 3) -> list[dict]:
     """Extrusion / revolution directions, best first: ``[{"d": (3,), "score", "source"}]``.
 
+    The ``max_directions`` best of the mesh's own evidence (the largest clusters of face
+    normals, up to sign: caps; the axis of the normals' great circle: walls), then up to
+    ``max_extra`` of ``extra`` (``(direction, source)`` pairs: the PCS sets' extrusion
+    directions and revolve axes, the sections of a residual region) that are new.
     Score = share of the area whose normals are along ``d`` (caps) or across it (walls).
     """
     n = np.asarray(normals, dtype=np.float64)
@@ -158,27 +163,47 @@ def candidate_directions(normals, areas, sets=None, max_directions: int = 4) -> 
     scatter = (n * a[:, None]).T @ n
     w, vecs = np.linalg.eigh(scatter)
     cands.append((vecs[:, 0], "great circle"))
-    for st in sets or []:
-        p = st.get("params") or {}
-        d = p.get("direction") or p.get("axis_direction")
-        if d is not None and st.get("kind") in ("extrusion", "revolve", "helical"):
-            cands.append((np.asarray(d, dtype=float), f"set {st.get('id')}"))
-    out = []
-    for d, src in cands:
+
+    def score_of(d):
+        c = np.abs(n @ d)
+        return float(a[(c > np.cos(np.radians(3))) | (c < np.sin(np.radians(3)))].sum() / total)
+
+    def add(out, d, src):
         d = _unit(d)
         if not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
-            continue
+            return False
         d = _canonical_sign(d)
         dup = [o for o in out if abs(o["d"] @ d) > np.cos(np.radians(4))]
         if dup:
             if src not in dup[0]["source"]:
                 dup[0]["source"] += ", " + src
-            continue
-        c = np.abs(n @ d)
-        score = float(a[(c > np.cos(np.radians(3))) | (c < np.sin(np.radians(3)))].sum() / total)
-        out.append({"d": d, "score": score, "source": src})
-    out.sort(key=lambda o: -o["score"])
-    return out[:max_directions]
+            return False
+        out.append({"d": d, "score": score_of(d), "source": src})
+        return True
+
+    own = []
+    for d, src in cands:
+        add(own, d, src)
+    own.sort(key=lambda o: -o["score"])
+    out = own[:max_directions]
+    added = 0
+    for d, src in extra:
+        if added >= max_extra:
+            break
+        added += int(add(out, np.asarray(d, dtype=float), src))
+    return out
+
+
+def set_directions(sets) -> list[tuple[np.ndarray, str]]:
+    """``(direction, "set <id>")`` of the extrusion sets and the revolve / helix axes, the
+    sets with more sections first."""
+    out = []
+    for st in sorted(sets or [], key=lambda s: -int(s.get("n_sections", 0))):
+        p = st.get("params") or {}
+        d = p.get("direction") or p.get("axis_direction")
+        if d is not None and st.get("kind") in ("extrusion", "revolve", "helical"):
+            out.append((np.asarray(d, dtype=float), f"set {st.get('id')}"))
+    return out
 
 
 def _robust_mean_axis(n, a):
@@ -669,7 +694,7 @@ def prepare_for_compose(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
 
 
 def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
-            cancel=None) -> dict:
+            cancel=None, extra_directions=(), residual: list | None = None) -> dict:
     """Compose the mesh's bodies from extrusion and revolution features; the MODEL block.
 
     Parameters
@@ -680,6 +705,11 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
     sets : list of SET dicts, optional (their directions join the candidate directions)
     params : ComposeParams, optional
     cancel : callable() -> bool, optional; checked between bodies and directions
+    extra_directions : iterable of ``(direction (3,), source str)``, optional
+        More candidate directions (the sections of a residual region).
+    residual : list, optional
+        Filled with one ``(k, 3)`` array per body: the grid points where the model and the
+        mesh disagree (for a residual round of sections).
 
     Raises
     ------
@@ -708,10 +738,13 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
         body = _Body(v, f, shells, params)
         if not body.occ.any():
             log.info("body %d: no inside found (open shell?)", bi)
+            if residual is not None:
+                residual.append(np.zeros((0, 3)))
             bodies_out.append({"id": bi, "features": [], "iou": 0.0,
                                "note": "no enclosed volume found"})
             continue
-        dirs = candidate_directions(body.fn, body.fa, sets, params.max_directions)
+        extra = set_directions(sets) + list(extra_directions or ())
+        dirs = candidate_directions(body.fn, body.fa, extra, params.max_directions)
         cands = []
         dir_objs = []
         for k, dd in enumerate(dirs):
@@ -724,6 +757,8 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
             if rev is not None:
                 cands.append(rev)
         seq, score, state = select_features(cands, body.occ, params)
+        if residual is not None:
+            residual.append(body.points[state != body.occ])
         feats = _designer_form(seq, cands, dir_objs, body, params)
         # the final IoU after the rewrites (they must not change it materially)
         feats_iou = score
@@ -812,8 +847,7 @@ def _designer_form(seq, cands, dirs, body, params) -> list[dict]:
             feat = {"name": name, "type": "extrude", "role": it["role"], "plane": plane,
                     "loops": loops, "length": float(c.t1 - c.t0)}
         else:
-            ap = c.axis_point + c.t0 * D.d * 0.0
-            plane = {"origin": ap.tolist(), "normal": (-D.e2).tolist(), "xdir": D.e1.tolist()}
+            plane = {"origin": c.axis_point.tolist(), "normal": (-D.e2).tolist(), "xdir": D.e1.tolist()}
             name = ("Revolution body" if k == 0 else "Revolution") if it["role"] == "add" \
                 else "Groove"
             feat = {"name": name, "type": "revolve", "role": it["role"], "plane": plane,

@@ -177,25 +177,33 @@ def winding_votes(vertices, faces, grid: Grid) -> np.ndarray:
     return np.stack([_axis_winding(tri, grid, ax) for ax in range(3)])
 
 
-def mesh_occupancy(vertices, faces, grid: Grid, components=None) -> np.ndarray:
+def mesh_occupancy(vertices, faces, grid: Grid, components=None,
+                   rule: str = "parity") -> np.ndarray:
     """Boolean occupancy of the grid's points (flat, C order) by the mesh.
 
     Parameters
     ----------
     vertices : (n, 3) float
     faces : (m, 3) int
-        Each connected component consistently oriented (outward or inward: the parity of the
-        winding number is used, so orientation of separate shells does not matter).
     components : list of (k,) int arrays of face indices, optional
         Shells to count separately; nested shells combine by parity, the others by union.
         Default: all faces as one shell.
+    rule : "parity" or "nonzero"
+        ``parity`` (a mesh from a file: each shell consistently wound, inward or outward,
+        odd winding = inside) or ``nonzero`` (a CAD tessellation, outward by construction,
+        whose faces need not share vertices: winding >= 1 = inside, overlapping solids too).
     """
-    if components is None:
+    if rule not in ("parity", "nonzero"):
+        raise ValueError(f"rule must be 'parity' or 'nonzero', got {rule!r}")
+    if components is None or rule == "nonzero":
         components = [np.arange(len(faces))]
     occ = np.zeros(grid.shape, dtype=bool)
     for comp in components:
         votes = winding_votes(vertices, np.asarray(faces)[comp], grid)
-        inside = (np.abs(votes) % 2 == 1).sum(axis=0) >= 2  # two of three rays agree
+        if rule == "parity":
+            inside = (np.abs(votes) % 2 == 1).sum(axis=0) >= 2  # two of three rays agree
+        else:
+            inside = (votes >= 1).sum(axis=0) >= 2
         occ ^= inside
     return occ.ravel()
 
@@ -327,7 +335,8 @@ def agreement(mesh_v, mesh_f, model_v, model_f, n_cells: int = 400_000,
     Parameters
     ----------
     mesh_v, mesh_f : the mesh (any orientation per shell)
-    model_v, model_f : the model's tessellation (closed solids)
+    model_v, model_f : the model's tessellation (closed, outward solids; faces need not
+        share vertices: counted by the non-zero winding rule)
     tol_share : float
         Mesh surface farther than ``tol_share`` x the mesh's box diagonal from the model is
         "not explained".
@@ -359,7 +368,7 @@ def agreement(mesh_v, mesh_f, model_v, model_f, n_cells: int = 400_000,
     hi = np.maximum(mv.max(axis=0), sv.max(axis=0))
     grid = make_grid(lo, hi, n_cells)
     a = mesh_occupancy(mv, mf, grid, _shells(mf, len(mv)))
-    b = mesh_occupancy(sv, sf, grid, _shells(sf, len(sv)))
+    b = mesh_occupancy(sv, sf, grid, rule="nonzero")
     out["iou"] = iou(a, b)
     ps, _ = surface_samples(mv, mf, n_samples, seed=0, centroids=False)
     d1 = point_mesh_distance(ps, sv, sf)

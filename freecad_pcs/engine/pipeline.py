@@ -50,6 +50,8 @@ class AnalysisParams:
     similarity: SimilarityParams | None = None
     compose: bool = True
     compose_params: ComposeParams = field(default_factory=ComposeParams)
+    residual_rounds: int = 2
+    residual_seeds: int = 150
 
     def resolved_threshold(self) -> float:
         if self.outlier_threshold is not None:
@@ -316,7 +318,14 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
 
 
 def _compose(result, model, raw, params, clock) -> None:
-    """The compose stage: the whole part from extrusion / revolution features (or skipped)."""
+    """The compose stage: the whole part from extrusion / revolution features (or skipped).
+
+    Then residual rounds (the paper's region of interest, made automatic): where the model
+    and the mesh still disagree, seeds are spread again over the mesh faces there and their
+    sections computed; the local sweep directions those sections find (clusters of their
+    plane normals) join the candidate directions and the part is composed again, kept only
+    when it agrees better. At most ``params.residual_rounds`` rounds.
+    """
     if not params.compose:
         return
     from freecad_pcs.engine.compose import compose, prepare_for_compose
@@ -326,10 +335,73 @@ def _compose(result, model, raw, params, clock) -> None:
         v, f = prepare_for_compose(*raw)
     else:
         v, f = model.vertices, model.faces
-    result.model = compose(v, f, result.sets, params.compose_params, cancel=clock.cancel)
-    result.summary["model_iou_estimate"] = result.model["iou"]
-    result.summary["model_features"] = sum(len(b["features"]) for b in result.model["bodies"])
+    cp = params.compose_params
+    residual: list = []
+    best = compose(v, f, result.sets, cp, cancel=clock.cancel, residual=residual)
+    extra: list = []
+    rounds = []
+    for r in range(max(0, params.residual_rounds)):
+        if best["iou"] >= 0.985:
+            break
+        dirs, n_faces = _residual_directions(model, residual, params, r, clock.cancel)
+        new = [d for d in dirs if all(abs(float(np.dot(d[0], e[0]))) < np.cos(np.radians(4))
+                                      for e in extra)]
+        if not new:
+            rounds.append({"round": r + 1, "faces": n_faces, "directions": 0})
+            break
+        res2: list = []
+        trial = compose(v, f, result.sets, cp, cancel=clock.cancel,
+                        extra_directions=extra + new, residual=res2)
+        kept = trial["iou"] > best["iou"] + cp.feature_cost
+        rounds.append({"round": r + 1, "faces": n_faces, "directions": len(new),
+                       "iou_before": best["iou"], "iou_after": trial["iou"], "kept": kept})
+        if not kept:
+            break
+        best, residual, extra = trial, res2, extra + new
+    best["residual_rounds"] = rounds
+    result.model = best
+    result.summary["model_iou_estimate"] = best["iou"]
+    result.summary["model_features"] = sum(len(b["features"]) for b in best["bodies"])
     clock.stop()
+
+
+def _residual_directions(model, residual, params, round_no, cancel):
+    """Sweep directions found by sections seeded where the model disagrees with the mesh:
+    ``([(direction, source)], number of region faces)``."""
+    from scipy.spatial import cKDTree
+
+    from freecad_pcs.engine.sections import compute_sections
+
+    pts = np.vstack([p for p in residual if len(p)]) if any(len(p) for p in residual) else None
+    if pts is None or len(pts) < 20:
+        return [], 0
+    cen = model.vertices[model.faces].mean(axis=1)
+    _, near = cKDTree(cen).query(pts, distance_upper_bound=0.03 * model.bbox_diagonal)
+    faces = np.unique(model.face_map[near[near < len(cen)]])  # as input faces (a region of
+    if len(faces) < 10:                                          # interest names those)
+        return [], int(len(faces))
+    n_seeds = int(min(params.residual_seeds, max(10, len(faces) // 2)))
+    seeds = select_seeds(model, n_seeds, params.random_state + 1 + round_no,
+                         roi_faces=faces.tolist())
+    secs = compute_sections(model, seeds, params.sections, cancel=cancel)
+    normals = np.array([s.normal for s in secs if s.closed or len(s.points) >= 6])
+    out = []
+    if len(normals):
+        rest = np.ones(len(normals), dtype=bool)
+        while rest.sum() >= 3:
+            c = np.abs(normals[rest] @ normals[rest].T) > np.cos(np.radians(5))
+            k = int(np.argmax(c.sum(axis=1)))
+            if c[k].sum() < 3:
+                break
+            members = np.flatnonzero(rest)[c[k]]
+            m = normals[members]
+            m = m * np.sign(m @ m[0])[:, None]
+            d = m.mean(axis=0)
+            out.append((d / np.linalg.norm(d), f"residual round {round_no + 1}"))
+            rest[members] = False
+            if len(out) >= 3:
+                break
+    return out, int(len(faces))
 
 
 def _silhouette(Y, labels) -> float:

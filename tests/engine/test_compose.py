@@ -224,3 +224,15 @@ def test_real_cad_exports(name, min_iou):
     m = composed(*load_mesh_arrays(shared_mesh(name)))
     assert m["iou"] >= min_iou
     assert m["bodies"][0]["features"][0]["name"] in ("Pad base", "Revolution body")
+
+
+def test_agreement_of_a_model_whose_faces_share_no_vertices():
+    # a CAD tessellation (MeshPart) may repeat the vertices of every BRep face: the model is
+    # counted as one outward solid (non-zero winding), not shell by shell (regression: IoU 0.31
+    # for a model that matched its mesh within 0.6 % of the diagonal)
+    a = trimesh.creation.box((10, 10, 10))
+    tri = a.vertices[a.faces]
+    v = tri.reshape(-1, 3)
+    f = np.arange(len(v)).reshape(-1, 3)
+    r = occupancy.agreement(a.vertices, a.faces, v, f)
+    assert r["iou"] == pytest.approx(1.0)
