@@ -59,6 +59,11 @@ def model_features(analysis) -> list[dict]:
     return out
 
 
+def feature_sets(feature: dict) -> set[int]:
+    """The set ids a feature's ``source`` names (``"set 2"`` -> {2}); empty if none."""
+    return {int(m) for m in _SET_REF.findall(str((feature or {}).get("source") or ""))}
+
+
 def set_gains(analysis) -> dict[int, float]:
     """``{set id: summed gain}`` of the model's features whose ``source`` names that set.
 
@@ -72,7 +77,7 @@ def set_gains(analysis) -> dict[int, float]:
             gain = float(feature.get("gain") or 0.0)
         except (TypeError, ValueError):
             gain = 0.0
-        for sid in {int(m) for m in _SET_REF.findall(str(feature.get("source") or ""))}:
+        for sid in feature_sets(feature):
             gains[sid] = gains.get(sid, 0.0) + gain
     return gains
 

@@ -60,16 +60,9 @@ def build(doc=None, analysis=None, fuse: bool = True):
                 raise ValueError(f"none of the {len(sets)} enabled sets could be built "
                                  "(see the lines above)")
             doc.recompute()
-            meshes = {s.Analysis.Mesh.Name: s.Analysis.Mesh for s in sets
-                      if s.Analysis is not None and s.Analysis.Mesh is not None}
-            # hide every set of the analyses built from, the disabled ones too
-            from freecad_pcs.cad.objects import sets_of
-
+            # hide the meshes and every set of the analyses built from, the disabled ones too
             analyses = {s.Analysis.Name: s.Analysis for s in sets if s.Analysis is not None}
-            all_sets = {o.Name: o for a in analyses.values() for o in sets_of(a)}
-            all_sets.update({o.Name: o for o in sets})
-            for obj in [*meshes.values(), *all_sets.values()]:
-                common.set_visible(obj, False)
+            _hide_inputs(doc, analyses.values(), sets)
     except Exception as exc:  # noqa: BLE001 - the transaction was aborted; one line
         common.report_error(BUILD_UNDO, exc)
         return None
@@ -84,17 +77,90 @@ def build(doc=None, analysis=None, fuse: bool = True):
     return result
 
 
+def _hide_inputs(doc, analyses, sets=()) -> None:
+    """Hide the meshes and every set of ``analyses`` (and ``sets``), as a build does."""
+    from freecad_pcs.cad.objects import sets_of
+
+    analyses = [a for a in analyses if a is not None]
+    meshes = {a.Mesh.Name: a.Mesh for a in analyses if getattr(a, "Mesh", None) is not None}
+    all_sets = {o.Name: o for a in analyses for o in sets_of(a)}
+    all_sets.update({o.Name: o for o in sets})
+    for obj in [*meshes.values(), *all_sets.values()]:
+        common.set_visible(obj, False)
+
+
+def build_model(doc, analysis, mode: str = "body", exclude=()):
+    """Build the analysis's composed model in one undo step; return ``(result, error)``.
+
+    ``mode`` ``"body"`` (PartDesign Body) or ``"part"`` (Part features with booleans);
+    ``exclude``: feature ids left out. The mesh and the analysis's sets are hidden in the
+    same undo step. On failure nothing is kept, ``result`` is None and ``error`` is the one
+    line written to the report view.
+    """
+    from freecad_pcs.cad.model import build_composed
+
+    began = time.perf_counter()
+    try:
+        with common.wait_cursor():
+            out = build_composed(doc, analysis, mode=mode, exclude=exclude,
+                                 undo_name=BUILD_UNDO,
+                                 after=lambda _out: _hide_inputs(doc, [analysis]))
+    except Exception as exc:  # noqa: BLE001 - the transaction was aborted; one line
+        common.report_error(BUILD_UNDO, exc)
+        return None, common.one_line(exc)
+    ok = [e for e in out["features"] if e.get("ok")]
+    failed = [e for e in out["features"] if not e.get("ok")]
+    what = "PartDesign Body" if mode == "body" else "Part features"
+    bodies = [b for b in out["bodies"] if b is not None]
+    shape = out["shape"]
+    left = f", {len(exclude)} left out by you" if exclude else ""
+    not_built = (f", not built: {', '.join(e['name'] for e in failed)}" if failed else "")
+    common.report_message(
+        BUILD_UNDO, f"{analysis.Label}: composed model as {what}: {len(ok)} features in "
+                    f"{len(bodies)} bodies{left}{not_built}; volume {shape.Volume:.6g} in "
+                    f"{time.perf_counter() - began:.1f} s")
+    common.fit_view(doc)
+    return out, None
+
+
+UNEXPLAINED_NAME = "PcsUnexplained"
+
+
 def _previous_deviation(doc):
-    return [o for o in doc.Objects if "DeviationRMS" in o.PropertiesList]
+    return [o for o in doc.Objects if "DeviationRMS" in o.PropertiesList
+            or ("PcsSourceFaces" in o.PropertiesList and o.Label.startswith(UNEXPLAINED_NAME))]
+
+
+def _pct(side: dict | None) -> str:
+    if not side:
+        return "-"
+    return (f"RMS {side['rms']:.4g} ({side['rms_pct']:.2f} %), max {side['max']:.4g} "
+            f"({side['max_pct']:.2f} %)")
+
+
+def agreement_line(agree: dict, unexplained=None) -> str:
+    """The report line of an agreement dict (``cad.model.model_agreement``)."""
+    faces = len(agree.get("unexplained_faces") or [])
+    where = (f" ({faces} facets, red in {unexplained.Label}: select them and run PCS Analyze "
+             "to analyse those regions again)" if unexplained is not None else "")
+    return (f"volumetric IoU {agree['iou']:.3f}; mesh to model {_pct(agree.get('mesh_to_model'))}"
+            f"; model to mesh {_pct(agree.get('model_to_mesh'))} (% of the diagonal "
+            f"{agree.get('diagonal', 0.0):.4g}); not explained: "
+            f"{100.0 * agree.get('unexplained_share', 0.0):.1f} % of the surface{where}")
 
 
 def deviation(doc=None, analysis=None):
-    """Measure the mesh's distance to the built part; show it coloured; return ``(obj, dev)``.
+    """Measure the mesh against the built part; show it coloured; return ``(obj, dev, agree)``.
 
     One undo step: the coloured mesh copy ``PcsDeviation`` (a previous one is replaced), the
-    part and the mesh hidden. RMS and maximum go to the report view. Returns None on failure.
+    mesh's facets the part does not explain as a red mesh ``PcsUnexplained`` (when there are
+    any; selecting it, or facets of it, and running PCS Analyze analyses the mesh there), the
+    part and the mesh hidden. Distances (RMS, max), the volumetric IoU, both deviations (also
+    in % of the diagonal) and the unexplained share go to the report view. Returns None on
+    failure.
     """
     from freecad_pcs.cad.deviation import make_deviation_mesh, mesh_deviation
+    from freecad_pcs.cad.model import make_unexplained_mesh, model_agreement
 
     doc = doc or common.active_document()
     shape = common.built_shape(doc) if doc is not None else None
@@ -109,17 +175,27 @@ def deviation(doc=None, analysis=None):
         common.report_warning(DEVIATION_UNDO, "no mesh to compare with: the analysis has no "
                                               "mesh and none is selected")
         return None
+    unexplained = None
     try:
         with common.wait_cursor():
             dev = mesh_deviation(mesh_obj, shape)
+            agree = model_agreement(mesh_obj, shape)
         with common.undo_step(doc, DEVIATION_UNDO):
             for old in _previous_deviation(doc):
                 doc.removeObject(old.Name)
             obj = make_deviation_mesh(doc, mesh_obj, dev)
+            faces = agree.get("unexplained_faces") or []
+            if len(faces):
+                unexplained = make_unexplained_mesh(doc, mesh_obj, faces, UNEXPLAINED_NAME)
+                for prop, value, tip in (
+                        ("IoU", agree["iou"], "Volumetric IoU of the part with the mesh"),
+                        ("UnexplainedShare", agree["unexplained_share"],
+                         "Share of the mesh's area farther from the part than the tolerance")):
+                    unexplained.addProperty("App::PropertyFloat", prop, "Agreement", tip)
+                    setattr(unexplained, prop, float(value))
             doc.recompute()
             common.set_visible(mesh_obj, False)
-            part = common.built_part(doc)
-            for item in [part] if part is not None else common.built_features(doc):
+            for item in common.built_objects(doc):
                 common.set_visible(item, False)
     except Exception as exc:  # noqa: BLE001 - the transaction was aborted; one line
         common.report_error(DEVIATION_UNDO, exc)
@@ -131,12 +207,20 @@ def deviation(doc=None, analysis=None):
             vobj.Lighting = "Two side"
         except (AttributeError, ValueError):
             pass
+    uvobj = getattr(unexplained, "ViewObject", None)
+    if uvobj is not None:
+        try:
+            uvobj.ShapeColor = (0.9, 0.05, 0.05)
+            uvobj.Lighting = "Two side"
+        except (AttributeError, ValueError):
+            pass
     common.report_message(
         DEVIATION_UNDO, f"{mesh_obj.Label} to the part: RMS {dev.rms:.4g}, max {dev.max:.4g}, "
                         f"mean {dev.mean:.4g} ({len(dev.distances)} of {dev.n_points} points, "
-                        f"{dev.seconds:.1f} s); colours blue 0 to red {dev.max:.4g}")
+                        f"{dev.seconds:.1f} s); colours blue 0 to red {dev.max:.4g}; "
+                        + agreement_line(agree, unexplained))
     common.fit_view(doc)
-    return obj, dev
+    return obj, dev, agree
 
 
 def export_sections(analysis=None, path: str | None = None, n_points: int = 100):
@@ -253,21 +337,29 @@ class ChooseSetsCommand:
 
 
 class BuildFeaturesCommand:
-    """PCS_BuildFeatures: sketches and Part features from the enabled sets, fused."""
+    """PCS_BuildFeatures: the composed model as a PartDesign Body (or Part features, or one
+    feature per set), chosen in a task panel."""
 
     def GetResources(self):  # noqa: N802 - FreeCAD's name
         return {
             "Pixmap": icon_path("PCS_BuildFeatures"),
             "MenuText": "Build features",
-            "ToolTip": "Build sketches and extrusion / revolution / sweep / loft features from "
-                       "the enabled sets and fuse them into one part",
+            "ToolTip": "Build the analysis's composed model as a PartDesign Body of sketches "
+                       "and Pad / Pocket / Revolution / Groove (or as Part features, or one "
+                       "feature per enabled set); choose the features in the panel",
         }
 
     def IsActive(self):  # noqa: N802 - FreeCAD's name
-        return not _panel_open() and bool(common.enabled_sets(common.active_document()))
+        if _panel_open():
+            return False
+        doc = common.active_document()
+        return bool(common.enabled_sets(doc)) or common.has_model(doc)
 
     def Activated(self):  # noqa: N802 - FreeCAD's name
-        build(analysis=_selected_analysis())
+        from freecad_pcs.gui.task_build import open_build
+
+        scope = _selected_analysis()
+        open_build(scope or common.current_analysis(), sets_scope=scope)
 
 
 class DeviationCommand:

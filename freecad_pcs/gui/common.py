@@ -238,20 +238,62 @@ def built_features(doc) -> list:
     return out
 
 
+def model_objects(doc) -> list:
+    """Return the bodies built from a composed model (``cad.model.build_composed``)."""
+    from freecad_pcs.cad.model import model_objects as found
+
+    return found(doc)
+
+
+def has_model(doc) -> bool:
+    """True when an analysis of ``doc`` has a composed model to build."""
+    from freecad_pcs.cad.model import analysis_model
+
+    for analysis in pcs_objects(doc, "PcsAnalysis"):
+        try:
+            if analysis_model(analysis) is not None:
+                return True
+        except (ValueError, RuntimeError):
+            continue
+    return False
+
+
 def has_built_features(doc) -> bool:
-    """True when ``doc`` holds features built from sets (cheap: looks for their groups)."""
-    return bool(feature_groups(doc))
+    """True when ``doc`` holds features built from sets or a composed model's bodies."""
+    return bool(feature_groups(doc)) or bool(model_objects(doc))
+
+
+def _last_index(doc, objs) -> int:
+    names = {o.Name for o in objs}
+    found = [k for k, o in enumerate(doc.Objects) if o.Name in names]
+    return found[-1] if found else -1
+
+
+def built_objects(doc) -> list:
+    """The objects of the latest build: the composed model's bodies, or the fused part (else
+    the features) built from sets, whichever was made last."""
+    if doc is None:
+        return []
+    models = model_objects(doc)
+    part = built_part(doc)
+    from_sets = [part] if part is not None and "PcsModelOf" not in part.PropertiesList \
+        else built_features(doc)
+    if models and _last_index(doc, models) >= _last_index(doc, from_sets):
+        # the bodies of the latest model build (same analysis as the last one made)
+        last = models[-1].PcsModelOf
+        return [o for o in models if o.PcsModelOf == last]
+    return from_sets
 
 
 def built_shape(doc):
-    """Return the shape to compare with the mesh: the part, else a compound of the features."""
+    """Return the shape to compare with the mesh: the latest build's solids (see
+    :func:`built_objects`), one solid as is, several as a compound."""
     import Part
 
-    part = built_part(doc)
-    if part is not None and part.Shape.Solids:
-        return part.Shape
-    solids = [s for obj in built_features(doc) for s in obj.Shape.Solids]
-    return Part.Compound(solids) if solids else None
+    solids = [s for obj in built_objects(doc) for s in obj.Shape.Solids]
+    if not solids:
+        return None
+    return solids[0] if len(solids) == 1 else Part.Compound(solids)
 
 
 # -- the 3D view ----------------------------------------------------------------------------

@@ -442,6 +442,18 @@ def show_sets(doc, mesh_obj) -> None:
     common.fit_view(doc)
 
 
+def _source_region(mesh_obj, region):
+    """``(source mesh, region)`` when ``mesh_obj`` holds facets copied from another mesh."""
+    if mesh_obj is None:
+        return None
+    from freecad_pcs.cad.model import source_region
+
+    try:
+        return source_region(mesh_obj, region)
+    except (AttributeError, ReferenceError, RuntimeError):
+        return None
+
+
 def open_analyze(mesh_obj=None, region=None):
     """Open the Analyze panel for ``mesh_obj`` (default: the selected mesh); return it or None.
 
@@ -452,6 +464,10 @@ def open_analyze(mesh_obj=None, region=None):
         mesh_obj = common.selected_mesh()
         if mesh_obj is not None and region is None:
             region = common.selected_facets(mesh_obj)
+        mapped = _source_region(mesh_obj, region)
+        if mapped is not None:
+            # PcsUnexplained (PCS Deviation): analyse its source mesh, these facets as region
+            mesh_obj, region = mapped
     if mesh_obj is None:
         common.report_warning(UNDO_NAME, "select a mesh (a Mesh feature with facets) first")
         return None

@@ -28,14 +28,17 @@ UNDO_NAME = "PCS Choose sets"
 
 #: Table columns. The first holds the Enabled check box, the colour swatch and the set id
 #: (a task panel is narrow).
-COLUMNS = ("Set", "Kind", "Sect.", "Fit err.", "Material", "Ambig.")
+COLUMNS = ("Set", "Kind", "Sect.", "Fit err.", "Material", "Ambig.", "Gain")
 COLUMN_TIPS = ("Check to build a feature from the set; its colour in the 3D view; its id",
                "Sweep kind found by the engine",
                "Number of cross-sections in the set",
                "Mean Gauss-map fit error of the set's sections (lower: cleaner sections)",
                "Whether the sweep adds material or removes it (a hole, a groove)",
-               "Sets that claim part of the same region: usually only one of them is wanted")
-COL_SET, COL_KIND, COL_SECTIONS, COL_FIT, COL_MATERIAL, COL_AMBIGUOUS = range(len(COLUMNS))
+               "Sets that claim part of the same region: usually only one of them is wanted",
+               "Volumetric IoU with the mesh gained by the composed model's features that came "
+               "from this set (-: the model credits no feature to it)")
+COL_SET, COL_KIND, COL_SECTIONS, COL_FIT, COL_MATERIAL, COL_AMBIGUOUS, COL_GAIN = \
+    range(len(COLUMNS))
 COL_ENABLED = COL_COLOUR = COL_SET
 
 
@@ -140,16 +143,19 @@ class ChooseSetsPanel:
 
     def refresh(self) -> None:
         """Fill the table from the analysis's current PcsSet objects."""
-        from freecad_pcs.cad import objects
+        from freecad_pcs.cad import model, objects
 
         self._row_sets = objects.sets_of(self.analysis)
+        gains = model.set_gains(self.analysis)
         self._filling = True
         try:
             self.table.setRowCount(len(self._row_sets))
             for row, obj in enumerate(self._row_sets):
                 ambiguous = ", ".join(str(i) for i in obj.AmbiguousWith) or "-"
+                gain = gains.get(int(obj.SetId))
                 cells = (str(obj.SetId), obj.Kind, str(obj.SectionCount),
-                         f"{obj.FitError:.2g}", str(obj.Material), ambiguous)
+                         f"{obj.FitError:.2g}", str(obj.Material), ambiguous,
+                         f"{gain:.3f}" if gain is not None else "-")
                 for col, text in enumerate(cells):
                     item = QtGui.QTableWidgetItem(text)
                     item.setFlags(QtCore.Qt.ItemIsSelectable | QtCore.Qt.ItemIsEnabled)
@@ -159,7 +165,7 @@ class ChooseSetsPanel:
                                            else QtCore.Qt.Unchecked)
                         item.setIcon(swatch(obj.Color))
                         item.setToolTip(f"{obj.Label}: colour {obj.Color}; checked: built")
-                    elif col in (COL_SECTIONS, COL_FIT):
+                    elif col in (COL_SECTIONS, COL_FIT, COL_GAIN):
                         item.setTextAlignment(_align_right())
                     self.table.setItem(row, col, item)
         finally:

@@ -646,9 +646,14 @@ class TestBuildDeviationExport(GuiDocumentTestCase):
         self.assertTrue(self.buildable, "the engine enabled no set of the tee")
 
     def build(self):
+        """PCS_BuildFeatures as a user runs it: the panel opens, OK builds its default (the
+        composed model as a PartDesign Body)."""
         self.assertTrue(is_active("PCS_BuildFeatures"))
         FreeCADGui.runCommand("PCS_BuildFeatures")
         process_events()
+        self.assertTrue(FreeCADGui.Control.activeDialog(), "no Build panel")
+        click_task_button("Ok")
+        self.assertFalse(FreeCADGui.Control.activeDialog(), "the Build panel stayed open")
         from freecad_pcs.gui import common
 
         return common.built_part(self.doc)
@@ -683,6 +688,10 @@ class TestBuildDeviationExport(GuiDocumentTestCase):
 
         for obj in self.sets:
             obj.Enabled = False
+        # an analysis made before the compose stage: no model to build either
+        result = json.loads(self.analysis.ResultJson)
+        result.pop("model", None)
+        self.analysis.ResultJson = json.dumps(result)
         self.doc.recompute()
         self.doc.clearUndos()
         before = object_names(self.doc)
