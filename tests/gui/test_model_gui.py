@@ -18,7 +18,7 @@ from test_commands import (ReportWatch, add_sample_mesh, analysis_with_sets, cli
                            colour_stats, is_active, object_names, save_tree, save_view,
                            save_widget)
 
-from freecad_pcs.cad import make, model
+from freecad_pcs.cad import make, model, objects
 
 WORKBENCH = "PcsWorkbench"
 
@@ -198,6 +198,39 @@ class TestBuildPanel(ModelTestCase):
             else:
                 self.assertEqual(text, "-")
         panel.reject()
+        # the Build panel leaves out, by default, a feature credited only to disabled sets
+        from freecad_pcs.gui.task_build import BuildPanel
+
+        own = [o for o in objects.sets_of(credited) if o.SetId == sid][0]
+        own.Enabled = False
+        build_panel = BuildPanel(credited)
+        self.assertEqual(build_panel.excluded(), [feats[0]["id"]])
+        build_panel.reject()
+
+    def test_a_failed_build_keeps_the_panel_open_and_changes_nothing(self):
+        result = json.loads(self.analysis.ResultJson)
+        for bd in result["model"]["bodies"]:
+            for ft in bd["features"]:
+                ft["length"] = 0.0  # every feature fails its check before OCC sees it
+        broken = make.make_analysis(self.doc, self.mesh_obj, {"Seeds": 300},
+                                    result=json.dumps(result))
+        self.doc.recompute()
+        self.doc.clearUndos()
+        before = object_names(self.doc)
+        from freecad_pcs.gui.task_build import open_build
+
+        panel = open_build(broken)
+        watch = ReportWatch()
+        click_task_button("Ok")
+        self.assertTrue(FreeCADGui.Control.activeDialog(), "the panel closed on a failure")
+        self.assertIsNone(panel.result)
+        self.assertIn("could be built", panel.error)
+        errors = [line for line in watch.lines() if "PCS Build features" in line]
+        self.assertEqual(len(errors), 1, watch.lines())
+        self.assertEqual(object_names(self.doc), before)
+        self.assertEqual(self.doc.UndoCount, 0)
+        click_task_button("Cancel")
+        self.assertFalse(FreeCADGui.Control.activeDialog())
 
 
 class TestAgreement(ModelTestCase):
