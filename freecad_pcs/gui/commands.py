@@ -167,7 +167,11 @@ def deviation(doc=None, analysis=None):
     if shape is None:
         common.report_warning(DEVIATION_UNDO, "no built part: run PCS Build features first")
         return None
-    analysis = analysis or common.current_analysis(doc)
+    if analysis is None:
+        # the analysis the latest composed model was built from, else the current one
+        built_from = [getattr(o, "PcsModelOf", "") for o in common.built_objects(doc)]
+        analysis = (doc.getObject(built_from[-1]) if built_from and built_from[-1] else None) \
+            or common.current_analysis(doc)
     mesh_obj = getattr(analysis, "Mesh", None) if analysis is not None else None
     if mesh_obj is None:
         mesh_obj = common.selected_mesh()
