@@ -148,7 +148,7 @@ def default_tolerance(shape) -> float:
 def shape_triangles(shape, tolerance: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Return ``(vertices (n, 3), faces (m, 3))`` of the shape's tessellation.
 
-    ``MeshPart.meshFromShape`` with an absolute deflection and a 0.35 rad angular one:
+    ``MeshPart.meshFromShape`` with an absolute deflection and a 0.1 rad angular one:
     ``Shape.tessellate`` is about 1000x slower on a part modelled in metres (its angular
     deflection is fixed and fine: a 6 mm nut in metres took 20-46 s, in mm 0.01 s).
     """
@@ -157,7 +157,7 @@ def shape_triangles(shape, tolerance: float | None = None) -> tuple[np.ndarray, 
         import MeshPart
 
         mesh = MeshPart.meshFromShape(Shape=shape, LinearDeflection=tol,
-                                      AngularDeflection=0.35, Relative=False)
+                                      AngularDeflection=0.1, Relative=False)
         points, facets = mesh.Topology
     except Exception:  # noqa: BLE001 - old FreeCAD or a shape MeshPart refuses
         points, facets = shape.tessellate(tol)

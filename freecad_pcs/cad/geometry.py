@@ -116,6 +116,42 @@ def dedupe(points: np.ndarray, closed: bool, tol: float = 1e-9) -> np.ndarray:
     return p
 
 
+def simplify_polyline(points, closed: bool, tol: float) -> np.ndarray:
+    """Ramer-Douglas-Peucker on a 3D polyline: the points within ``tol`` of the kept chords
+    are dropped (a closed one keeps its first point and the point farthest from it)."""
+    p = as_array(points, 3)
+    if len(p) <= 3 or not tol > 0:
+        return p
+    if closed:
+        far = int(np.argmax(np.linalg.norm(p - p[0], axis=1)))
+        if far == 0:
+            return p
+        a = simplify_polyline(p[: far + 1], False, tol)
+        b = simplify_polyline(np.vstack([p[far:], p[:1]]), False, tol)
+        return np.vstack([a[:-1], b[:-1]])
+    keep = np.zeros(len(p), dtype=bool)
+    keep[0] = keep[-1] = True
+    stack = [(0, len(p) - 1)]
+    while stack:
+        i, j = stack.pop()
+        if j <= i + 1:
+            continue
+        a, b = p[i], p[j]
+        q = p[i + 1:j]
+        ab = b - a
+        L = float(np.linalg.norm(ab))
+        if L == 0:
+            d = np.linalg.norm(q - a, axis=1)
+        else:
+            d = np.linalg.norm(np.cross(q - a, ab / L), axis=1)
+        k = int(np.argmax(d))
+        if d[k] > tol:
+            m = i + 1 + k
+            keep[m] = True
+            stack += [(i, m), (m, j)]
+    return p[keep]
+
+
 def polyline_wire(points, closed: bool) -> Part.Wire | None:
     """Return a ``Part.Wire`` polyline through ``(n, 3)`` points, or None if < 2 distinct points."""
     p = dedupe(as_array(points, 3), closed)

@@ -593,8 +593,13 @@ def set_shape(obj):
         for sid in obj.SectionIds:
             if 0 <= sid < len(sections):
                 s = sections[sid]
-                wires.append(geometry.polyline_wire(s.get("points", []),
-                                                    bool(s.get("closed"))))
+                pts = geometry.as_array(s.get("points", []), 3)
+                if len(pts) > 24:
+                    # for the eye: within 0.2 % of the section's size (a CAD section of a
+                    # refined mesh has thousands of points; the document stays small)
+                    size = float(np.ptp(pts, axis=0).max())
+                    pts = geometry.simplify_polyline(pts, bool(s.get("closed")), 2e-3 * size)
+                wires.append(geometry.polyline_wire(pts, bool(s.get("closed"))))
     if not any(w is not None for w in wires):
         params = json.loads(obj.ParamsJson or "{}")
         for prof in profiles_of(params):
