@@ -362,16 +362,32 @@ def _result_error(obj, before: float, role: str, single: bool) -> str | None:
     return None
 
 
-def _on_plus_side(shape, plane: dict) -> bool | None:
-    """True if ``shape`` lies on the ``+normal`` side of ``plane`` (None: cannot tell)."""
+def _on_plus_side(obj, plane: dict) -> bool | None:
+    """True if the shape a PartDesign feature adds or cuts lies on the ``+normal`` side.
+
+    ``AddSubShape`` is stored in the frame of the feature's ``Placement`` on FreeCAD 0.20 (the
+    Body's first feature's placement), which may differ between versions: the frame taken is
+    the one (feature placement, else identity) in which the shape starts on the sketch plane.
+    None when neither does or there is no shape.
+    """
     try:
+        shape = getattr(obj, "AddSubShape", None)
         if shape is None or shape.isNull():
             return None
-        c = shape.BoundBox.Center
+        bb = shape.BoundBox
     except (RuntimeError, Part.OCCError):
         return None
     origin, _, _, normal = geometry.plane_frame(plane)
-    return float((np.array([c.x, c.y, c.z]) - origin) @ normal) > 0
+    corners = [FreeCAD.Vector(x, y, z) for x in (bb.XMin, bb.XMax) for y in (bb.YMin, bb.YMax)
+               for z in (bb.ZMin, bb.ZMax)]
+    for frame in (obj.Placement, FreeCAD.Placement()):
+        d = np.array([float((np.array(tuple(frame.multVec(c))) - origin) @ normal)
+                      for c in corners])
+        lo, hi = float(d.min()), float(d.max())
+        tol = 1e-6 * max(hi - lo, 1e-300)
+        if abs(lo) <= tol or abs(hi) <= tol:
+            return hi > -lo
+    return None
 
 
 def _recompute(doc) -> None:
@@ -416,7 +432,7 @@ def _body_feature(doc, body, feature, loops, entry, volume, tip):
         obj.Angle = float(feature.get("angle", 360.0))
     _recompute(doc)
     if kind == "extrude" and obj.isValid():
-        side = _on_plus_side(getattr(obj, "AddSubShape", None), feature["plane"])
+        side = _on_plus_side(obj, feature["plane"])
         if side is False:
             obj.Reversed = not obj.Reversed
             _recompute(doc)

@@ -288,6 +288,25 @@ class TestPlate(ModelCase):
         self.assertVolume(b.Shape, plate_volume() + math.pi * 64 * 5)
         self.assertIs(b.Tip, ok["Pad boss"]["object"])
 
+    def test_features_on_a_turned_and_moved_base(self):
+        # the Body's features share the first one's placement: directions must still be right
+        n = (0.0, 1.0, 0.0)
+        feats = [extrude(0, "Pad base", "add", plane((0, -6, 0), n), [rect_loop(-10, -10, 20, 20)],
+                         8.0),
+                 extrude(1, "Pad boss", "add", plane((0, 2, 0), n), [circle_loop((0, 0), 3)],
+                         5.0),
+                 extrude(2, "Pocket bore", "cut", plane((0, 7, 0), (0, -1, 0)),
+                         [circle_loop((0, 0), 1)], 10.0)]
+        expected = 400 * 8 + math.pi * 9 * 5 - math.pi * 1 * 10
+        for mode in ("body", "part"):
+            with self.subTest(mode=mode):
+                out = self.build(feats, mode=mode, fresh=True)
+                self.assertTrue(all(f["ok"] for f in out["features"]), out["features"])
+                self.assertVolume(out["shape"], expected)
+                bb = out["shape"].BoundBox
+                self.assertAlmostEqual(bb.YMin, -6.0, places=6)
+                self.assertAlmostEqual(bb.YMax, 7.0, places=6)
+
     def test_failing_last_feature_keeps_tip(self):
         feats = plate_features()
         outside = extrude(6, "Pocket outside", "cut", plane((500, 0, 0)),
