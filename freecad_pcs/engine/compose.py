@@ -65,6 +65,8 @@ class ComposeParams:
     max_split_depth: int = 4
     min_body_share: float = 0.002
     circle_tol: float = 0.01
+    snap: bool = True
+    snap_tol: float = 2e-5
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -760,6 +762,7 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
         if residual is not None:
             residual.append(body.points[state != body.occ])
         feats = _designer_form(seq, cands, dir_objs, body, params)
+        intent = snap_features(feats, body.diag, params.snap_tol) if params.snap else None
         # the final IoU after the rewrites (they must not change it materially)
         feats_iou = score
         total_inter += int(np.count_nonzero(state & body.occ))
@@ -770,7 +773,7 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
         bodies_out.append({"id": bi, "features": feats, "iou": float(feats_iou),
                            "directions": [{"d": dd["d"].tolist(), "score": dd["score"],
                                            "source": dd["source"]} for dd in dirs],
-                           "candidates": len(cands),
+                           "candidates": len(cands), "design_intent": intent,
                            "grid": list(body.grid.shape)})
     return {"version": 1, "bodies": bodies_out,
             "iou": float(total_inter / total_union) if total_union else 0.0,
@@ -865,6 +868,62 @@ def _designer_form(seq, cands, dirs, body, params) -> list[dict]:
             seen[ft["name"]] = seen.get(ft["name"], 0) + 1
             ft["name"] = f"{ft['name']} {seen[ft['name']]}"
     return feats
+
+
+def _axis_aligned(v) -> bool:
+    return bool(np.any(np.abs(np.abs(np.asarray(v, dtype=float)) - 1.0) < 1e-12))
+
+
+def snap_features(feats: list[dict], size: float, rel_tol: float = 2e-5) -> dict:
+    """Snap the features' values to round numbers within their uncertainty (in place).
+
+    Lengths and sketch-plane offsets always; positions (circle centres, the corners of
+    all-line outlines, plane offsets) only in sketch frames along world axes, where a round
+    coordinate means something. Equal radii are one value first. Uncertainty: ``rel_tol`` x
+    the body's size, or twice the primitive's own RMS fit error where that is larger (a scan).
+    Returns the :class:`~freecad_pcs.engine.snap.Snapper` summary.
+    """
+    from freecad_pcs.engine.snap import Snapper, unify
+
+    base_tol = rel_tol * size
+    sn = Snapper(size, base_tol)
+    circles = [lp["primitive"] for ft in feats for lp in ft["loops"]
+               if (lp.get("primitive") or {}).get("type") == "circle"]
+    if circles:
+        tol_c = max([base_tol] + [2 * float(c.get("fit_error") or 0) for c in circles])
+        radii = unify([c["radius"] for c in circles], tol_c)
+        for c, r in zip(circles, radii):
+            c["radius"] = float(r)
+    for ft in feats:
+        plane = ft["plane"]
+        aligned = _axis_aligned(plane["normal"]) and _axis_aligned(plane["xdir"])
+        if ft["type"] == "extrude":
+            n = np.asarray(plane["normal"], dtype=float)
+            o = np.asarray(plane["origin"], dtype=float)
+            t0 = float(o @ n)
+            t1 = t0 + float(ft["length"])
+            if aligned:
+                t0, t1 = sn(t0), sn(t1)
+                ft["plane"]["origin"] = (t0 * n).tolist()
+                ft["length"] = float(t1 - t0)
+            else:
+                ft["length"] = sn(float(ft["length"]))
+        for lp in ft["loops"]:
+            prim = lp.get("primitive") or {}
+            tol = max(base_tol, 2 * float(prim.get("fit_error") or 0))
+            if prim.get("type") == "circle":
+                prim["radius"] = sn(prim["radius"], tol)
+                if aligned:
+                    prim["center2d"] = [sn(x, tol) for x in prim["center2d"]]
+            elif prim.get("type") == "polygon" and aligned and all(
+                    sg.get("type") == "line" for sg in prim.get("segments", [])):
+                for sg in prim["segments"]:
+                    sg["start"] = [sn(x, tol) for x in sg["start"]]
+                    sg["end"] = [sn(x, tol) for x in sg["end"]]
+                for key in ("width", "height"):
+                    if isinstance(prim.get(key), (int, float)):
+                        prim[key] = sn(prim[key], tol)
+    return sn.summary()
 
 
 def _shape_word(loops, role: str = "cut") -> str:
