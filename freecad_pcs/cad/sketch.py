@@ -381,6 +381,48 @@ def _try(sk, entry, before, size) -> bool:
     return False
 
 
+def _try_batch(sk, entries, before, size) -> bool:
+    """All of ``entries`` or none: True when they were kept together."""
+    if len(entries) == 1:
+        return _try(sk, entries[0], before, size)
+    first = len(sk.Constraints)
+    made = sk.addConstraint([Sketcher.Constraint(e[1], *e[2:]) for e in entries])
+    indices = list(made) if isinstance(made, (list, tuple)) else list(
+        range(first, len(sk.Constraints)))
+    if sk.solve() == 0 and _shift(sk, before) <= SOLVER_TOLERANCE * size:
+        return True
+    for index in sorted(indices, reverse=True):
+        sk.delConstraint(index)
+    sk.solve()
+    return False
+
+
+def _try_many(sk, entries, before, size) -> list:
+    """Add constraints together; keep them when the sketch still solves without moving,
+    else split the batch in halves and try each (a few solves for a whole loop, instead of one
+    per constraint). Return the entries left out."""
+    if not entries:
+        return []
+    if len(entries) == 1:
+        return [] if _try(sk, entries[0], before, size) else list(entries)
+    first = len(sk.Constraints)
+    made = sk.addConstraint([Sketcher.Constraint(e[1], *e[2:]) for e in entries])
+    indices = list(made) if isinstance(made, (list, tuple)) else list(
+        range(first, len(sk.Constraints)))
+    status = sk.solve()
+    if status == 0 and _shift(sk, before) <= SOLVER_TOLERANCE * size:
+        for index, e in zip(indices, entries):
+            if e[0]:
+                sk.renameConstraint(index, _unique_name(sk, e[0]))
+        return []
+    for index in sorted(indices, reverse=True):
+        sk.delConstraint(index)
+    sk.solve()
+    half = len(entries) // 2
+    return (_try_many(sk, entries[:half], before, size)
+            + _try_many(sk, entries[half:], before, size))
+
+
 def _unique_name(sk, name: str) -> str:
     """``name``, or ``name_2``, ``name_3``... if the sketch already has a constraint so named."""
     taken = {c.Name for c in sk.Constraints}
@@ -421,10 +463,14 @@ def _draw(sk, plan: _Plan, size: float, constrain: bool, complete: bool = False)
     n_before = len(sk.Constraints)
     before = _endpoints(sk)
     joined = True
-    for primary, fallback in plan.joins:
-        if primary is not None and _try(sk, (None, *primary), before, size):
-            continue
-        joined &= _try(sk, (None, *fallback), before, size)
+    # all joins of the loop in one solve (the usual case), else one by one with fallbacks
+    first = [(None, *(primary if primary is not None else fallback))
+             for primary, fallback in plan.joins]
+    if first and not _try_batch(sk, first, before, size):
+        for primary, fallback in plan.joins:
+            if primary is not None and _try(sk, (None, *primary), before, size):
+                continue
+            joined &= _try(sk, (None, *fallback), before, size)
     if not joined:
         FreeCAD.Console.PrintWarning(
             f"{sk.Label}: the solver rejected the joins of the {plan.name}; "
@@ -440,9 +486,8 @@ def _draw(sk, plan: _Plan, size: float, constrain: bool, complete: bool = False)
         fixed = [((prefix + f[0]) if prefix and f[0] else None, *f[1:])
                  for f in _fixed_point_constraints(geo, pos, point, size)]
     extra = _completion(plan, offset, size) if complete else []
-    dropped = [e for e in plan.dims + fixed if not _try(sk, e, before, size)]
-    for e in extra:
-        _try(sk, e, before, size)
+    dropped = _try_many(sk, plan.dims + fixed, before, size)
+    _try_many(sk, extra, before, size)
     if dropped:
         FreeCAD.Console.PrintLog(
             f"{sk.Label}: {len(dropped)} redundant or conflicting constraints left out: "
