@@ -1,0 +1,607 @@
+"""Segmentation of a closed planar loop into lines, circular arcs and full circles (issue 11).
+
+:func:`segment_loop` turns the loop of a planar mesh slice into the ``primitive`` block of the
+MODEL (``docs/result-schema.md``, brief ``model.md``): a ``circle``, or a ``polygon`` of
+``line`` / ``arc`` segments forming a closed chain, each segment with a ``tangent`` flag for
+its join with the next one, and the chain's ``fit_error``.
+
+Two methods, the first that gives a small chain wins:
+
+* **Vertices (CAD tessellation).** A slice of a CAD mesh has exact vertices: a straight edge is
+  one long chord (plus collinear points where the slice crosses triangle diagonals, removed
+  first), an arc or a circle is a run of chords of *equal length* and *equal turning*. Runs
+  of such chords (turning at most :data:`MAX_CHORD_TURN_DEG` each) whose vertices lie on one
+  circle become arcs with their end points at the original vertices (the tangent points of a
+  fillet), the other edges become lines; a loop that is one run of at least
+  :data:`MIN_CIRCLE_CHORDS` chords is a circle. Works on the original vertices, never
+  resampled, so a 2-chord fillet or an 8-chord hole is recognised exactly.
+* **Dense points (scans).** The loop is resampled equally spaced and cut into the fewest
+  pieces each fitted by a line or a circle within a noise-aware RMS tolerance (at least
+  :data:`NOISE_FACTOR` times the estimated noise): an exact dynamic programme over all cut
+  points, each piece's line / algebraic circle fit computed in O(1) from prefix sums. The
+  carriers are refitted (line SVD, geometric circle) and joined at their intersections, at the
+  tangent point where a line runs smoothly into an arc.
+
+Every tolerance is relative to the loop's size (or given in the loop's units), so a loop scaled
+by any factor gives the same segments, scaled. The module imports only numpy.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from freecad_pcs.engine.profiles import (
+    _circle_circle,
+    _line_circle,
+    _name_polygon,
+    _project_circle,
+    _segment_distances,
+    fit_circle_2d,
+    profile_size,
+    resample_closed,
+    signed_area,
+)
+
+#: Most segments of a chain (a designer's sketch).
+MAX_SEGMENTS = 24
+#: A chain from exact vertices may have up to this many segments when no shorter chain fits.
+MAX_SEGMENTS_EXACT = 40
+#: Points closer than this share of the size are one point.
+DUPLICATE_TOL = 1e-9
+#: A vertex closer than this share of the size to the chord of its neighbours is dropped.
+COLLINEAR_TOL = 1e-6
+#: Largest turning (degrees) between two chords of one arc (8 chords make a circle).
+MAX_CHORD_TURN_DEG = 46.0
+#: Fewest chords of a full circle; a closed run of fewer equal chords is a regular polygon.
+MIN_CIRCLE_CHORDS = 8
+#: Chords of one arc: lengths equal within this share of the longer one.
+CHORD_LENGTH_TOL = 0.15
+#: Arcs of 2 or 3 chords: chord lengths equal within this share.
+SHORT_RUN_LENGTH_TOL = 0.02
+#: Chords of one arc: turnings equal within this share of the larger one (plus 0.5 degree).
+CHORD_TURN_TOL = 0.15
+#: Vertex method: largest distance of a run's vertices from its circle, share of the size.
+VERTEX_TOL = 1e-4
+#: Dense method: RMS tolerance of a piece, share of the size (floor of the noise tolerance).
+DENSE_TOL = 1e-3
+#: Dense method: RMS tolerance of a piece is at least this multiple of the estimated noise.
+NOISE_FACTOR = 1.4
+#: Dense method: points of the resampled loop (clipped to this range from the input count).
+DENSE_POINTS = (120, 400)
+#: Dense method: fewest points of one piece.
+MIN_PIECE_POINTS = 5
+#: An arc whose radius exceeds this multiple of the size is a line.
+MAX_ARC_RADIUS = 20.0
+#: Joins within this angle (degrees) are tangent (G1): exact vertices, dense points.
+TANGENT_DEG = (1.5, 8.0)
+
+
+# --------------------------------------------------------------------------------------------
+# small helpers
+# --------------------------------------------------------------------------------------------
+
+
+def _cross(a: np.ndarray, b: np.ndarray):
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def _direction(seg: dict, at_end: bool) -> np.ndarray:
+    """Unit direction of travel of a line / arc segment at its start or end point."""
+    start, end = np.asarray(seg["start"], float), np.asarray(seg["end"], float)
+    if seg["type"] == "line":
+        d = end - start
+    else:
+        rho = (end if at_end else start) - np.asarray(seg["center"], float)
+        d = np.array([-rho[1], rho[0]]) * (1.0 if seg["ccw"] else -1.0)
+    return d / max(float(np.linalg.norm(d)), 1e-300)
+
+
+def _join_angle(a: dict, b: dict) -> float:
+    """Angle (degrees) between the end direction of ``a`` and the start direction of ``b``."""
+    da, db = _direction(a, True), _direction(b, False)
+    return math.degrees(math.atan2(abs(float(_cross(da, db))), float(da @ db)))
+
+
+def _arc(start, end, center, radius: float, ccw: bool) -> dict:
+    return {"type": "arc", "start": [float(x) for x in start], "end": [float(x) for x in end],
+            "center": [float(x) for x in center], "radius": float(radius), "ccw": bool(ccw)}
+
+
+def _line(start, end) -> dict:
+    return {"type": "line", "start": [float(x) for x in start], "end": [float(x) for x in end]}
+
+
+def _clean(p: np.ndarray, size: float) -> np.ndarray:
+    """Drop repeated points and vertices on the chord of their neighbours (cyclic)."""
+    keep = np.linalg.norm(p - np.roll(p, 1, axis=0), axis=1) > DUPLICATE_TOL * size
+    p = p[keep] if keep.any() else p[:1]
+    while len(p) > 3:
+        a, b = np.roll(p, 1, axis=0), np.roll(p, -1, axis=0)
+        ab = b - a
+        lab = np.linalg.norm(ab, axis=1)
+        dev = np.where(lab > 0, np.abs(_cross(ab, p - a)) / np.maximum(lab, 1e-300),
+                       np.linalg.norm(p - a, axis=1))
+        # a vertex on the chord between its neighbours (not a spike back along it)
+        t = ((p - a) * ab).sum(axis=1) / np.maximum(lab ** 2, 1e-300)
+        drop = (dev <= COLLINEAR_TOL * size) & (t > 0) & (t < 1)
+        if not drop.any():
+            break
+        # never drop two neighbours in one pass
+        idx = np.flatnonzero(drop)
+        chosen = []
+        for i in idx:
+            if not chosen or i - chosen[-1] > 1:
+                chosen.append(i)
+        if len(chosen) > 1 and chosen[0] == 0 and chosen[-1] == len(p) - 1:
+            chosen.pop()
+        p = np.delete(p, chosen, axis=0)
+    return p
+
+
+def _finish(segments: list, points: np.ndarray, tangent_deg: float) -> dict:
+    """Tangent flags, name and fit error of a closed chain."""
+    m = len(segments)
+    for i, s in enumerate(segments):
+        nxt = segments[(i + 1) % m]
+        s["tangent"] = bool(_join_angle(s, nxt) <= tangent_deg)
+    err = float(np.sqrt(np.mean(_segment_distances(points, segments) ** 2)))
+    out = {"type": "polygon", "segments": segments}
+    out.update(_name_polygon(segments))
+    out["fit_error"] = err
+    return out
+
+
+def _circle(center, radius: float, points: np.ndarray) -> dict:
+    res = np.linalg.norm(points - center, axis=1) - radius
+    return {"type": "circle", "center2d": [float(x) for x in center], "radius": float(radius),
+            "fit_error": float(np.sqrt(np.mean(res ** 2)))}
+
+
+# --------------------------------------------------------------------------------------------
+# method 1: exact vertices (CAD tessellation)
+# --------------------------------------------------------------------------------------------
+
+
+def _chord_links(v: np.ndarray):
+    """Edge lengths, turnings and which vertices join two chords of one arc."""
+    e = np.roll(v, -1, axis=0) - v  # e[i] = v[i+1] - v[i]
+    length = np.linalg.norm(e, axis=1)
+    prev = np.roll(e, 1, axis=0)
+    turn = np.arctan2(_cross(prev, e), (prev * e).sum(axis=1))  # at vertex i
+    lp = np.roll(length, 1)
+    equal = np.abs(lp - length) <= CHORD_LENGTH_TOL * np.maximum(lp, length)
+    small = (np.abs(turn) > 1e-9) & (np.abs(turn) <= math.radians(MAX_CHORD_TURN_DEG))
+    return length, turn, equal & small
+
+
+def _similar_turn(a: float, b: float) -> bool:
+    return a * b > 0 and abs(a - b) <= CHORD_TURN_TOL * max(abs(a), abs(b)) + math.radians(0.5)
+
+
+def _segment_vertices(v: np.ndarray, tol: float, size: float) -> dict | None:
+    """Lines and arcs through the exact vertices of a counter-clockwise loop, or None."""
+    m = len(v)
+    length, turn, link = _chord_links(v)
+    if link.all():
+        same = all(_similar_turn(turn[i], turn[(i + 1) % m]) for i in range(m))
+        if same and m >= MIN_CIRCLE_CHORDS:
+            c, r, _ = fit_circle_2d(v)
+            if np.isfinite(r) and np.abs(np.linalg.norm(v - c, axis=1) - r).max() <= tol:
+                return _circle(c, r, v)
+        if same:  # a regular polygon of a few chords: lines
+            link = np.zeros(m, dtype=bool)
+    if link.all():
+        # every vertex joins two equal chords, with changing turning (fillets whose lines are
+        # as long as their chords): cut where the turning changes, runs may start at vertex 0
+        change = ~np.array([_similar_turn(turn[i - 1], turn[i]) for i in range(m)])
+        s0, first = int(np.flatnonzero(change)[0]), 0
+    else:
+        # vertex 0 is not a link: runs never wrap
+        s0, first = int(np.flatnonzero(~link)[0]), 1
+    v, turn, link = np.roll(v, -s0, axis=0), np.roll(turn, -s0), np.roll(link, -s0)
+    length = np.roll(length, -s0)
+
+    def runs_of(avail):
+        """Maximal runs (i, j) of available links i..j with similar turning."""
+        out, i = [], first
+        while i < m:
+            if not avail[i]:
+                i += 1
+                continue
+            j = i
+            while j + 1 < m and avail[j + 1] and _similar_turn(turn[j], turn[j + 1]):
+                j += 1
+            out.append((i, j))
+            i = j + 1
+        return out
+
+    def tangent_ends(i, j) -> int:
+        """Ends of the run of links i..j where the turning is half the arc's (a fillet)."""
+        th = float(np.mean(turn[i:j + 1]))
+        return sum(abs(turn[k % m] - 0.5 * th) <= 0.1 * abs(th) + math.radians(0.5)
+                   for k in (i - 1, j + 1))
+
+    def fit_run(i, j):
+        """Circle of the chords from vertex i - 1 to vertex j + 1, or None."""
+        a, b = i - 1, j + 1
+        pts = v[np.arange(a, b + 1) % m]
+        chords = length[np.arange(a, b) % m]
+        if b - a <= 3 and np.ptp(chords) > SHORT_RUN_LENGTH_TOL * chords.max():
+            return None  # a short arc has chords of one length (tessellation)
+        if b - a == 2 and tangent_ends(i, j) == 0:
+            return None  # two chords: only as a fillet, tangent at one end at least
+        c, r, _ = fit_circle_2d(pts)
+        if not (np.isfinite(r) and r < MAX_ARC_RADIUS * size):
+            return None
+        if np.abs(np.linalg.norm(pts - c, axis=1) - r).max() > tol:
+            return None
+        return b, c, r, bool(turn[i] > 0)
+
+    # best runs first (chords + tangent ends: a fillet's chord-line-chord neighbour is a
+    # worse run); an accepted run owns its chords, so the links at its end vertices are no
+    # longer available; a failed run loses an end link
+    arcs = {}
+    avail = link.copy()
+    while True:
+        runs = sorted(runs_of(avail), key=lambda ij: -(ij[1] - ij[0] + 2 + tangent_ends(*ij)))
+        if not runs:
+            break
+        i, j = runs[0]
+        got = fit_run(i, j)
+        if got is None and j > i:
+            for i2, j2 in ((i + 1, j), (i, j - 1)):
+                got = fit_run(i2, j2)
+                if got is not None:
+                    i, j = i2, j2
+                    break
+        if got is None:
+            avail[i] = avail[j] = False
+            continue
+        arcs[(i - 1) % m] = got
+        avail[np.arange(i - 1, j + 2) % m] = False
+    segments = []
+    k = m - 1 if (m - 1) in arcs else 0
+    stop = k + m
+    while k < stop:
+        if k % m in arcs:
+            b, c, r, ccw = arcs[k % m]
+            segments.append(_arc(v[k % m], v[b % m], c, r, ccw))
+            k += (b - k) % m or m
+        else:
+            segments.append(_line(v[k % m], v[(k + 1) % m]))
+            k += 1
+    if len(segments) < 2:
+        return None
+    # the chain shares end points exactly
+    for i in range(len(segments)):
+        segments[i]["end"] = list(segments[(i + 1) % len(segments)]["start"])
+    return {"segments": segments}
+
+
+# --------------------------------------------------------------------------------------------
+# method 2: dense points (scans)
+# --------------------------------------------------------------------------------------------
+
+
+def _prefix(q: np.ndarray) -> np.ndarray:
+    """Prefix sums of the moments used by the line and circle fits, (len + 1, 10)."""
+    x, y = q[:, 0], q[:, 1]
+    z = x * x + y * y
+    cols = np.column_stack([np.ones_like(x), x, y, x * x, x * y, y * y, z * x, z * y, z, z * z])
+    return np.vstack([np.zeros((1, 10)), np.cumsum(cols, axis=0)])
+
+
+def _piece_costs(sums: np.ndarray, max_radius: float):
+    """RMS of the best line and of the best (algebraic) circle of pieces from moment sums.
+
+    Parameters
+    ----------
+    sums : (..., 10) float
+        Moment sums of each piece (see :func:`_prefix`).
+    max_radius : float
+
+    Returns
+    -------
+    line_rms, arc_rms : (...) float
+        ``inf`` where the fit is degenerate or the radius exceeds ``max_radius``.
+    """
+    n, sx, sy, sxx, sxy, syy, szx, szy, sz, szz = np.moveaxis(sums, -1, 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mx, my = sx / n, sy / n
+        cxx, cxy, cyy = sxx / n - mx * mx, sxy / n - mx * my, syy / n - my * my
+        lam = 0.5 * (cxx + cyy - np.sqrt((cxx - cyy) ** 2 + 4 * cxy * cxy))
+        line_rms = np.sqrt(np.maximum(lam, 0.0))
+        # Kasa: x^2 + y^2 = A x + B y + C in least squares
+        mat = np.stack([np.stack([sxx, sxy, sx], -1), np.stack([sxy, syy, sy], -1),
+                        np.stack([sx, sy, n], -1)], -2)
+        rhs = np.stack([szx, szy, sz], -1)
+        det = np.linalg.det(mat)
+        ok = np.abs(det) > 1e-14 * np.maximum(n, 1.0) ** 3
+        safe = np.where(ok[..., None, None], mat, np.eye(3))
+        sol = np.linalg.solve(safe, rhs[..., None])[..., 0]
+        sse = np.maximum(szz - (sol * rhs).sum(-1), 0.0)
+        a, b = 0.5 * sol[..., 0], 0.5 * sol[..., 1]
+        r2 = sol[..., 2] + a * a + b * b
+        r = np.sqrt(np.maximum(r2, 0.0))
+        arc_rms = np.sqrt(sse / n) / (2 * r)
+    arc_rms = np.where(ok & (r2 > 0) & (r < max_radius) & np.isfinite(arc_rms), arc_rms, np.inf)
+    line_rms = np.where(np.isfinite(line_rms), line_rms, np.inf)
+    return line_rms, arc_rms
+
+
+def _dp_cuts(pre: np.ndarray, n: int, start: int, tol: float, max_radius: float):
+    """Fewest pieces (then least error) covering the loop from ``start`` round to ``start``.
+
+    Returns
+    -------
+    list of (i, j, kind) or None
+        Pieces as point indices ``i < j`` of the loop unrolled from ``start`` (``i, j`` in
+        ``0..n``; points ``i..j`` inclusive), ``kind`` ``"line"`` or ``"arc"``.
+    """
+    idx = start + np.arange(n + 1)
+    # sums over points i..j inclusive of the unrolled loop: pre[idx[j] + 1] - pre[idx[i]]
+    sums = pre[idx[None, :] + 1] - pre[idx[:, None]]  # (n + 1, n + 1, 10)
+    line_rms, arc_rms = _piece_costs(sums, max_radius)
+    is_line = line_rms <= tol
+    cost = np.where(is_line, line_rms, arc_rms)
+    valid = (cost <= tol)
+    jj, ii = np.meshgrid(np.arange(n + 1), np.arange(n + 1))
+    valid &= (jj - ii) >= MIN_PIECE_POINTS - 1
+    count = np.full(n + 1, np.inf)
+    err = np.full(n + 1, np.inf)
+    prev = np.full(n + 1, -1)
+    count[0], err[0] = 0.0, 0.0
+    sse = np.where(valid, cost, 0.0) ** 2 * (jj - ii + 1)
+    for j in range(1, n + 1):
+        ok = valid[:j, j] & np.isfinite(count[:j])
+        if not ok.any():
+            continue
+        cand = np.flatnonzero(ok)
+        c = count[cand] + 1
+        e = err[cand] + sse[cand, j]
+        best = cand[np.lexsort((e, c))[0]]
+        count[j], err[j], prev[j] = count[best] + 1, err[best] + sse[best, j], best
+    if not np.isfinite(count[n]):
+        return None, math.inf
+    pieces, j = [], n
+    while j > 0:
+        i = int(prev[j])
+        pieces.append((i, j, "line" if is_line[i, j] else "arc"))
+        j = i
+    return pieces[::-1], (count[n], err[n])
+
+
+def _turning(q: np.ndarray, w: int) -> np.ndarray:
+    back = q - np.roll(q, w, axis=0)
+    fwd = np.roll(q, -w, axis=0) - q
+    return np.abs(np.arctan2(_cross(back, fwd), (back * fwd).sum(axis=1)))
+
+
+def _carrier(kind: str, pts: np.ndarray):
+    if kind == "line":
+        c = pts.mean(axis=0)
+        _, _, vt = np.linalg.svd(pts - c, full_matrices=False)
+        d = vt[0] if vt[0] @ (pts[-1] - pts[0]) >= 0 else -vt[0]
+        return ("line", c, d, pts)
+    c, r, _ = fit_circle_2d(pts)
+    mid = pts[len(pts) // 2]
+    ccw = bool(_cross(mid - pts[0], pts[-1] - mid) > 0)
+    return ("arc", c, r, pts, ccw)
+
+
+def _junction(a, b, size: float, tangent_deg: float) -> np.ndarray:
+    near = 0.5 * (a[3][-1] + b[3][0])
+    x = None
+    if a[0] == "line" and b[0] == "line":
+        mat = np.column_stack([a[2], -b[2]])
+        if abs(np.linalg.det(mat)) > 1e-9:
+            s = np.linalg.solve(mat, b[1] - a[1])
+            x = a[1] + s[0] * a[2]
+    elif a[0] == "line" or b[0] == "line":
+        ln, ar = (a, b) if a[0] == "line" else (b, a)
+        foot = ln[1] + ((ar[1] - ln[1]) @ ln[2]) * ln[2]
+        dist = float(np.linalg.norm(foot - ar[1]))
+        # smooth join: the line meets the circle at (nearly) its tangent point
+        # (the line crosses the circle at acos(dist / r) to its tangent)
+        if dist >= ar[2] * math.cos(math.radians(tangent_deg)):
+            x = _project_circle(foot, ar[1], ar[2]) if dist > 0 else None
+        else:
+            x = _line_circle(ln[1], ln[2], ar[1], ar[2], near)
+    else:
+        x = _circle_circle(a[1], a[2], b[1], b[2], near)
+        if x is None:
+            x = _project_circle(near, a[1], a[2])
+    if x is None or not np.all(np.isfinite(x)) or np.linalg.norm(x - near) > 0.25 * size:
+        x = near
+    return np.asarray(x, dtype=float)
+
+
+def _chain(carriers: list, size: float, tangent_deg: float) -> list:
+    m = len(carriers)
+    junctions = [_junction(carriers[i], carriers[(i + 1) % m], size, tangent_deg)
+                 for i in range(m)]
+    segments = []
+    for i, car in enumerate(carriers):
+        start, end = junctions[i - 1], junctions[i]
+        if car[0] == "line":
+            segments.append(_line(start, end))
+        else:
+            segments.append(_arc(start, end, car[1], car[2], car[4]))
+    for i in range(m):
+        segments[i]["end"] = list(segments[(i + 1) % m]["start"])
+    return segments
+
+
+def normal_noise(p: np.ndarray) -> float:
+    """Robust standard deviation of a closed polyline's points across the curve.
+
+    The distance of each point from the chord of its neighbours two points away is, on a smooth
+    curve, its noise across the curve minus the mean of the neighbours' (variance 1.5 sigma^2);
+    the median absolute value over 0.6745 sqrt(1.5) estimates sigma.
+
+    Parameters
+    ----------
+    p : (n, 2) float
+
+    Returns
+    -------
+    float
+    """
+    p = np.asarray(p, dtype=np.float64)
+    if len(p) < 5:
+        return 0.0
+    a, b = np.roll(p, 2, axis=0), np.roll(p, -2, axis=0)
+    ab = b - a
+    lab = np.linalg.norm(ab, axis=1)
+    ok = lab > 0
+    dev = np.abs(_cross(ab[ok], (p - a)[ok])) / lab[ok]
+    return float(np.median(dev) / (0.6745 * math.sqrt(1.5))) if len(dev) else 0.0
+
+
+def _dense_points(v: np.ndarray, target: tuple) -> np.ndarray:
+    """The loop's points, decimated (never interpolated) to at most ``target[1]`` points, with
+    points inserted on edges longer than the perimeter over ``target[0]`` (CAD edges)."""
+    if len(v) > target[1]:
+        v = v[np.round(np.linspace(0, len(v), target[1], endpoint=False)).astype(int)]
+    e = np.roll(v, -1, axis=0) - v
+    length = np.linalg.norm(e, axis=1)
+    step = length.sum() / target[0]
+    out = []
+    for a, d, ln in zip(v, e, length):
+        k = max(1, int(math.ceil(ln / step)))
+        out.append(a + np.outer(np.arange(k) / k, d))
+    return np.vstack(out)
+
+
+def _segment_dense(p: np.ndarray, tol: float | None, size: float):
+    """Fewest lines / arcs within a noise-aware tolerance of a counter-clockwise loop."""
+    sigma = normal_noise(p)
+    q = _dense_points(p, DENSE_POINTS)
+    n = len(q)
+    rms_tol = tol if tol is not None else max(DENSE_TOL * size, NOISE_FACTOR * sigma)
+    c, r, rms = fit_circle_2d(q)
+    if np.isfinite(rms) and rms <= rms_tol and r < MAX_ARC_RADIUS * size:
+        return _circle(c, r, p), rms_tol
+    # work in a centred, unit-size frame: the moment sums stay well conditioned
+    mu = q.mean(axis=0)
+    qn = (q - mu) / size
+    pre = _prefix(np.vstack([qn, qn, qn[:1]]))
+    w = max(2, n // 50)
+    start = int(np.argmax(_turning(q, w)))
+    best = None
+    for _ in range(2):
+        pieces, score = _dp_cuts(pre, n, start, rms_tol / size, MAX_ARC_RADIUS)
+        if pieces is None:
+            break
+        if best is None or score < best[1]:
+            best = ((start, pieces), score)
+        if len(pieces) < 2:
+            break
+        # again from a cut of this solution: a true join, so no primitive is cut in two
+        start = (start + pieces[len(pieces) // 2][0]) % n
+    if best is None:
+        return None, rms_tol
+    start, pieces = best[0]
+    if len(pieces) > MAX_SEGMENTS:
+        return None, rms_tol
+    carriers = []
+    for i, j, kind in pieces:
+        pts = q[(start + np.arange(i, j + 1)) % n]
+        carriers.append(_carrier(kind, pts))
+    if len(carriers) == 1:
+        car = carriers[0]
+        if car[0] == "arc":
+            return _circle(car[1], car[2], p), rms_tol
+        return None, rms_tol
+    segments = _chain(carriers, size, TANGENT_DEG[1])
+    return {"segments": segments}, rms_tol
+
+
+# --------------------------------------------------------------------------------------------
+# public
+# --------------------------------------------------------------------------------------------
+
+
+def segment_loop(points2d, closed: bool = True, tol: float | None = None) -> dict | None:
+    """Lines, arcs or a circle fitted to a closed planar loop (CAD tessellation or scan).
+
+    1. Repeated points and vertices on the chord of their neighbours are dropped; the loop is
+       oriented counter-clockwise (the chain runs counter-clockwise).
+    2. *Vertex method* (see the module docstring): runs of equal chords whose vertices lie on
+       one circle within ``tol`` (default :data:`VERTEX_TOL` of the size) become arcs, the
+       other edges lines; a loop that is one run of >= :data:`MIN_CIRCLE_CHORDS` chords is a
+       circle. Taken when it gives at most :data:`MAX_SEGMENTS` segments (and no more than
+       the dense method).
+    3. *Dense method*: fewest lines / arcs each within an RMS tolerance ``tol`` (default
+       ``max(DENSE_TOL * size, NOISE_FACTOR * noise)``) of the equally resampled loop.
+    4. A chain of :data:`MAX_SEGMENTS_EXACT` or fewer segments from the vertex method when the
+       dense method fails; else ``None``.
+
+    Parameters
+    ----------
+    points2d : (k, 2) float
+        The loop in its plane frame, the last point not repeating the first (a repeated one is
+        dropped).
+    closed : bool
+        Open curves get no primitive (``None``).
+    tol : float, optional
+        Fit tolerance in the loop's units (vertex residual for the vertex method, RMS of a
+        piece for the dense method); default relative to the size as above.
+
+    Returns
+    -------
+    dict or None
+        ``{"type": "circle", "center2d", "radius", "fit_error"}`` or ``{"type": "polygon",
+        "segments": [SEG, ...], "name": "rectangle" | "slot" | "polygon", ..., "fit_error"}``
+        where each SEG is ``{"type": "line", "start", "end", "tangent"}`` or ``{"type": "arc",
+        "start", "end", "center", "radius", "ccw", "tangent"}``, ``seg[i]["end"] ==
+        seg[i + 1]["start"]`` exactly (closed chain), ``tangent`` True when segment ``i``
+        runs smoothly (G1) into segment ``i + 1``, and ``fit_error`` the RMS distance of the
+        input points to the chain (mesh units). ``None`` when fewer than 3 distinct points,
+        zero area, or no small chain fits.
+
+    Raises
+    ------
+    ValueError
+        ``points2d`` not of shape (k, 2), or not finite, or ``tol`` not > 0.
+    """
+    p = np.asarray(points2d, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 2:
+        raise ValueError(f"points2d must have shape (k, 2), got {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise ValueError("points2d has non-finite coordinates")
+    if tol is not None and not (np.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be > 0, got {tol}")
+    if not closed or len(p) < 3:
+        return None
+    span = float(np.linalg.norm(p.max(axis=0) - p.min(axis=0)))
+    if not span > 0:
+        return None
+    v = _clean(p, span)
+    if len(v) < 3:
+        return None
+    area = signed_area(v)
+    if not abs(area) > 1e-9 * span * span:
+        return None
+    if area < 0:
+        v, p = v[::-1].copy(), p[::-1].copy()
+    size = profile_size(resample_closed(v, 256))
+    vertex = _segment_vertices(v, tol if tol is not None else VERTEX_TOL * size, size)
+    if vertex is not None and (vertex.get("type") == "circle"
+                               or len(vertex["segments"]) <= MAX_SEGMENTS // 2):
+        return vertex if vertex.get("type") == "circle" else _finish(
+            vertex["segments"], p, TANGENT_DEG[0])
+    dense, _ = _segment_dense(v, tol, size)
+    if dense is not None and dense.get("type") == "circle":
+        return dense
+    n_vertex = len(vertex["segments"]) if vertex is not None else math.inf
+    n_dense = len(dense["segments"]) if dense is not None else math.inf
+    if n_vertex <= MAX_SEGMENTS and n_vertex <= n_dense:
+        return _finish(vertex["segments"], p, TANGENT_DEG[0])
+    if dense is not None:
+        return _finish(dense["segments"], p, TANGENT_DEG[1])
+    if n_vertex <= MAX_SEGMENTS_EXACT:
+        return _finish(vertex["segments"], p, TANGENT_DEG[0])
+    return None

@@ -1,0 +1,346 @@
+"""Segmentation of closed loops into lines, arcs and circles (issue 11)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from freecad_pcs.engine import profiles as pf
+from freecad_pcs.engine.segment import segment_loop
+
+# ---------------------------------------------------------------------------- shapes
+
+
+def circle(r=10.0, chords=16, centre=(3.0, -2.0), phase=0.3):
+    t = phase + np.arange(chords) / chords * 2 * math.pi
+    return np.column_stack([centre[0] + r * np.cos(t), centre[1] + r * np.sin(t)])
+
+
+def _arc_points(c, r, a0, a1, chords):
+    """Vertices of ``chords`` equal chords from angle a0 to a1 (inclusive)."""
+    t = np.linspace(a0, a1, chords + 1)
+    return np.column_stack([c[0] + r * np.cos(t), c[1] + r * np.sin(t)])
+
+
+def rounded_rectangle(w, h, r, chords=4, centre=(0.0, 0.0)):
+    """CCW; each fillet of ``chords`` chords; straight sides single edges."""
+    cx, cy = centre
+    corners = [((cx + w / 2 - r, cy - h / 2 + r), -90), ((cx + w / 2 - r, cy + h / 2 - r), 0),
+               ((cx - w / 2 + r, cy + h / 2 - r), 90), ((cx - w / 2 + r, cy - h / 2 + r), 180)]
+    pts = [_arc_points(c, r, math.radians(a), math.radians(a + 90), chords) for c, a in corners]
+    return np.vstack(pts)
+
+
+def slot(length, r, chords=8):
+    right = _arc_points((length / 2, 0.0), r, -math.pi / 2, math.pi / 2, chords)
+    left = _arc_points((-length / 2, 0.0), r, math.pi / 2, 3 * math.pi / 2, chords)
+    return np.vstack([right, left])
+
+
+def hexagon(s=10.0, phase=0.1):
+    t = phase + np.arange(6) / 6 * 2 * math.pi
+    return s * np.column_stack([np.cos(t), np.sin(t)])
+
+
+def rectangle(w, h):
+    return np.array([[0, 0], [w, 0], [w, h], [0, h]], float)
+
+
+def l_shape(r=5.0, chords=3):
+    """60 x 50 L, legs 15 thick, the inner corner filleted with radius ``r`` (clockwise arc)."""
+    c = (15 + r, 15 + r)
+    arc = _arc_points(c, r, -math.pi / 2, -math.pi, chords)  # (20, 15) -> (15, 20), clockwise
+    return np.vstack([[[0, 0], [60, 0], [60, 15]], arc, [[15, 50], [0, 50]]])
+
+
+def chamfered_rectangle(w, h, c):
+    return np.array([[c, 0], [w - c, 0], [w, c], [w, h - c], [w - c, h], [c, h], [0, h - c],
+                     [0, c]], float)
+
+
+def plate(chords=6):
+    """A plate outline: a 10 mm fillet, bottom line, a 3 mm chamfer, right side, a convex top
+    arc (not tangent to the sides), left side: 6 segments (4 lines, 2 arcs)."""
+    # top arc from (100, 40) to (0, 40) centred on (50, -40)
+    top = _arc_points((50.0, -40.0), math.hypot(50, 80), math.atan2(80, 50),
+                      math.atan2(80, -50), chords)
+    fil = _arc_points((10.0, 10.0), 10.0, math.pi, 1.5 * math.pi, 3)  # (0, 10) -> (10, 0)
+    return np.vstack([fil[1:], [[97.0, 0.0], [100.0, 3.0]], top, fil[:1]])
+
+
+def densify_lines(p, per_edge=3, seed=0):
+    """Insert collinear points on each edge, as a slice crossing triangle diagonals does."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for a, b in zip(p, np.roll(p, -1, axis=0)):
+        out.append(a)
+        for t in np.sort(rng.uniform(0.05, 0.95, per_edge)):
+            out.append(a + t * (b - a))
+    return np.array(out)
+
+
+def noisy(p_fine, n=500, sigma=0.003, seed=0):
+    """``n`` points equally spaced along a finely tessellated loop plus normal noise of
+    ``sigma`` times the loop's size (largest extent)."""
+    rng = np.random.default_rng(seed)
+    q = pf.resample_closed(p_fine, n, start=rng.uniform(0, 1))
+    size = float(np.max(q.max(axis=0) - q.min(axis=0)))
+    return q + rng.normal(scale=sigma * size, size=q.shape)
+
+
+# ---------------------------------------------------------------------------- checks
+
+
+def check_chain(prim):
+    """Closed chain: each end is the next start exactly; arcs' ends on their circles."""
+    assert prim["type"] == "polygon"
+    segs = prim["segments"]
+    for i, s in enumerate(segs):
+        assert s["end"] == segs[(i + 1) % len(segs)]["start"], (i, s, segs[(i + 1) % len(segs)])
+        assert isinstance(s["tangent"], bool)
+        if s["type"] == "arc":
+            c = np.asarray(s["center"])
+            for key in ("start", "end"):
+                assert abs(np.linalg.norm(np.asarray(s[key]) - c) - s["radius"]) <= (
+                    2e-3 * s["radius"])
+    assert np.isfinite(prim["fit_error"]) and prim["fit_error"] >= 0
+    return [s["type"] for s in segs]
+
+
+def kinds(prim):
+    return sorted(s["type"] for s in prim["segments"])
+
+
+def extent(prim, n=2000):
+    """Bounding box size of the chain (arcs sampled)."""
+    pts = []
+    for s in prim["segments"]:
+        a, b = np.asarray(s["start"]), np.asarray(s["end"])
+        if s["type"] == "line":
+            pts += [a, b]
+        else:
+            c, r = np.asarray(s["center"]), s["radius"]
+            a0 = math.atan2(*(a - c)[::-1])
+            a1 = math.atan2(*(b - c)[::-1])
+            sweep = (a1 - a0) % (2 * math.pi) if s["ccw"] else -((a0 - a1) % (2 * math.pi))
+            t = a0 + np.linspace(0, 1, 200) * sweep
+            pts += list(np.column_stack([c[0] + r * np.cos(t), c[1] + r * np.sin(t)]))
+    pts = np.array(pts)
+    return pts.max(axis=0) - pts.min(axis=0)
+
+
+# ---------------------------------------------------------------------------- CAD tessellation
+
+
+@pytest.mark.parametrize("chords", [8, 16, 32, 64])
+@pytest.mark.parametrize("r", [0.003, 10.0, 450.0])
+def test_circle_of_equal_chords(chords, r):
+    prim = segment_loop(circle(r=r, chords=chords, centre=(3 * r, -r)))
+    assert prim["type"] == "circle"
+    np.testing.assert_allclose(prim["radius"], r, rtol=1e-6)
+    np.testing.assert_allclose(prim["center2d"], [3 * r, -r], atol=1e-6 * r)
+
+
+def test_circle_sliced_mid_height_has_points_inside_its_chords():
+    # a cylinder's quads cut through their diagonals: extra points on each chord
+    p = densify_lines(circle(r=5.0, chords=24), per_edge=1)
+    prim = segment_loop(p)
+    assert prim["type"] == "circle"
+    np.testing.assert_allclose(prim["radius"], 5.0, rtol=1e-6)
+
+
+def test_hexagon_is_six_equal_lines():
+    prim = segment_loop(hexagon(10.0))
+    assert check_chain(prim) == ["line"] * 6
+    lengths = [np.linalg.norm(np.subtract(s["end"], s["start"])) for s in prim["segments"]]
+    np.testing.assert_allclose(lengths, 10.0, rtol=1e-9)
+    assert not any(s["tangent"] for s in prim["segments"])
+
+
+def test_rectangle_is_named_with_its_size():
+    prim = segment_loop(densify_lines(rectangle(40.0, 25.0)))
+    assert check_chain(prim) == ["line"] * 4
+    assert prim["name"] == "rectangle"
+    np.testing.assert_allclose([prim["width"], prim["height"]], [40.0, 25.0], rtol=1e-9)
+
+
+@pytest.mark.parametrize("chords", [2, 3, 4, 8])
+@pytest.mark.parametrize("w, h, r", [(80.0, 50.0, 6.0), (30.0, 30.0, 12.0)])
+def test_rounded_rectangle(chords, w, h, r):
+    prim = segment_loop(densify_lines(rounded_rectangle(w, h, r, chords), per_edge=1))
+    types = check_chain(prim)
+    assert len(types) == 8 and types.count("arc") == 4
+    assert all(types[i] != types[(i + 1) % 8] for i in range(8))
+    for s in prim["segments"]:
+        if s["type"] == "arc":
+            np.testing.assert_allclose(s["radius"], r, rtol=5e-3)
+            assert s["ccw"]
+    np.testing.assert_allclose(extent(prim), [w, h], rtol=5e-3)
+    assert all(s["tangent"] for s in prim["segments"])
+
+
+@pytest.mark.parametrize("chords", [4, 8, 16])
+def test_slot(chords):
+    prim = segment_loop(slot(30.0, 6.0, chords))
+    assert sorted(check_chain(prim)) == ["arc", "arc", "line", "line"]
+    assert prim["name"] == "slot"
+    np.testing.assert_allclose([prim["width"], prim["height"], prim["radius"]],
+                               [42.0, 12.0, 6.0], rtol=5e-3)
+    assert all(s["tangent"] for s in prim["segments"])
+
+
+@pytest.mark.parametrize("chords", [2, 3, 6])
+def test_l_shape_with_one_fillet(chords):
+    prim = segment_loop(l_shape(5.0, chords))
+    types = check_chain(prim)
+    assert types.count("line") == 6 and types.count("arc") == 1
+    arc = next(s for s in prim["segments"] if s["type"] == "arc")
+    np.testing.assert_allclose(arc["radius"], 5.0, rtol=5e-3)
+    np.testing.assert_allclose(arc["center"], [20.0, 20.0], atol=5e-3 * 5)
+    assert not arc["ccw"]  # concave corner of a counter-clockwise chain
+    tangent = [s["tangent"] for s in prim["segments"]]
+    assert sum(tangent) == 2  # line -> fillet, fillet -> line
+    np.testing.assert_allclose(extent(prim), [60.0, 50.0], rtol=1e-9)
+
+
+def test_chamfered_rectangle_is_eight_lines():
+    prim = segment_loop(chamfered_rectangle(50.0, 30.0, 4.0))
+    assert check_chain(prim) == ["line"] * 8
+    lengths = sorted(np.linalg.norm(np.subtract(s["end"], s["start"])) for s in prim["segments"])
+    np.testing.assert_allclose(lengths[:4], 4.0 * math.sqrt(2), rtol=1e-9)
+    assert not any(s["tangent"] for s in prim["segments"])
+
+
+@pytest.mark.parametrize("chords", [3, 6, 12])
+def test_plate_outline_of_lines_and_arcs(chords):
+    prim = segment_loop(densify_lines(plate(chords), per_edge=2))
+    types = check_chain(prim)
+    assert types.count("line") == 4 and types.count("arc") == 2, types
+    radii = sorted(s["radius"] for s in prim["segments"] if s["type"] == "arc")
+    np.testing.assert_allclose(radii, [10.0, math.hypot(50, 80)], rtol=5e-3)
+    # the fillet is tangent on both sides, the top arc meets the sides at corners
+    assert sum(s["tangent"] for s in prim["segments"]) == 2
+
+
+def test_start_point_and_direction_do_not_matter():
+    p = rounded_rectangle(60.0, 40.0, 8.0, 3)
+    ref = segment_loop(p)
+    for q in (np.roll(p, 5, axis=0), p[::-1], np.roll(p[::-1], 2, axis=0)):
+        prim = segment_loop(q)
+        assert kinds(prim) == kinds(ref)
+        np.testing.assert_allclose(sorted(s["radius"] for s in prim["segments"]
+                                          if s["type"] == "arc"), 8.0, rtol=1e-6)
+        np.testing.assert_allclose(prim["fit_error"], ref["fit_error"], rtol=1e-6, atol=1e-9)
+
+
+# ---------------------------------------------------------------------------- scale
+
+
+def _scaled_equal(a, b, k):
+    assert a["type"] == b["type"]
+    if a["type"] == "circle":
+        np.testing.assert_allclose(b["radius"], k * a["radius"], rtol=1e-6)
+        np.testing.assert_allclose(b["center2d"], np.multiply(k, a["center2d"]), rtol=1e-6,
+                                   atol=1e-9 * k)
+        return
+    assert [s["type"] for s in a["segments"]] == [s["type"] for s in b["segments"]]
+    for sa, sb in zip(a["segments"], b["segments"]):
+        assert sa["tangent"] == sb["tangent"]
+        np.testing.assert_allclose(sb["start"], np.multiply(k, sa["start"]), rtol=1e-6,
+                                   atol=1e-6 * k)
+        if sa["type"] == "arc":
+            np.testing.assert_allclose(sb["radius"], k * sa["radius"], rtol=1e-6)
+    np.testing.assert_allclose(b["fit_error"], k * a["fit_error"], rtol=1e-4, atol=1e-9 * k)
+
+
+@pytest.mark.parametrize("k", [1e-3, 1e3])
+@pytest.mark.parametrize("make", [
+    lambda: circle(8.0, 12),
+    lambda: rounded_rectangle(80.0, 50.0, 6.0, 2),
+    lambda: slot(30.0, 6.0, 8),
+    lambda: l_shape(5.0, 3),
+    lambda: noisy(rounded_rectangle(80.0, 50.0, 12.0, 32), seed=3),
+    lambda: noisy(slot(30.0, 6.0, 64), seed=4),
+], ids=["circle", "rounded", "slot", "L", "noisy-rounded", "noisy-slot"])
+def test_scale_invariance(make, k):
+    p = make()
+    _scaled_equal(segment_loop(p), segment_loop(p * k), k)
+
+
+# ---------------------------------------------------------------------------- scans
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_noisy_circle(seed):
+    p = noisy(circle(10.0, 256, centre=(0.0, 0.0)), seed=seed)
+    prim = segment_loop(p)
+    assert prim["type"] == "circle"
+    np.testing.assert_allclose(prim["radius"], 10.0, rtol=5e-3)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("name, make, want", [
+    ("rounded", lambda: rounded_rectangle(80.0, 50.0, 12.0, 32), {"line": 4, "arc": 4}),
+    ("slot", lambda: slot(30.0, 8.0, 64), {"line": 2, "arc": 2}),
+    ("hexagon", lambda: hexagon(10.0), {"line": 6}),
+    ("L", lambda: l_shape(8.0, 32), {"line": 6, "arc": 1}),
+    ("chamfered", lambda: chamfered_rectangle(50.0, 30.0, 8.0), {"line": 8}),
+    ("rectangle", lambda: rectangle(40.0, 25.0), {"line": 4}),
+])
+def test_noisy_shapes_keep_their_segments(name, make, want, seed):
+    exact = make()
+    prim = segment_loop(noisy(exact, seed=seed))
+    types = check_chain(prim)
+    assert {t: types.count(t) for t in set(types)} == want
+    np.testing.assert_allclose(extent(prim), np.ptp(exact, axis=0), rtol=0.01)
+
+
+def test_noisy_rounded_rectangle_dimensions():
+    prim = segment_loop(noisy(rounded_rectangle(80.0, 50.0, 12.0, 32), seed=7))
+    radii = [s["radius"] for s in prim["segments"] if s["type"] == "arc"]
+    np.testing.assert_allclose(radii, 12.0, rtol=0.1)
+    assert all(s["tangent"] for s in prim["segments"])
+    assert prim["fit_error"] < 0.003 * 80 * 1.5
+
+
+# ---------------------------------------------------------------------------- degenerate
+
+
+def test_triangle_of_three_points_is_three_lines():
+    prim = segment_loop([[0, 0], [4, 0], [0, 3]])
+    assert check_chain(prim) == ["line"] * 3
+
+
+@pytest.mark.parametrize("pts", [
+    [[0, 0], [1, 1], [2, 2]],                      # zero area
+    [[0, 0], [1, 0], [2, 0], [3, 0], [1.5, 0]],     # zero area, more points
+    [[1, 1], [1, 1], [1, 1], [1, 1]],              # one point repeated
+    [[0, 0], [1, 0], [1, 0], [0, 0]],              # duplicates, two distinct points
+    [[0, 0], [1, 0]],                              # too few
+])
+def test_degenerate_loops_give_none(pts):
+    assert segment_loop(pts) is None
+
+
+def test_open_curve_gives_none():
+    assert segment_loop(hexagon(), closed=False) is None
+
+
+@pytest.mark.parametrize("pts, match", [
+    (np.zeros((5, 3)), "shape"),
+    ([[0, 0], [1, np.nan], [0, 1]], "non-finite"),
+])
+def test_bad_input_raises(pts, match):
+    with pytest.raises(ValueError, match=match):
+        segment_loop(pts)
+
+
+def test_bad_tol_raises():
+    with pytest.raises(ValueError, match="tol"):
+        segment_loop(hexagon(), tol=-1.0)
+
+
+def test_repeated_end_point_is_dropped():
+    p = rounded_rectangle(60.0, 40.0, 8.0, 3)
+    a, b = segment_loop(p), segment_loop(np.vstack([p, p[:1]]))
+    assert kinds(a) == kinds(b)
