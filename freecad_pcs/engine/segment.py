@@ -72,6 +72,12 @@ NOISE_FACTOR = 1.4
 DENSE_POINTS = (120, 400)
 #: Dense method: fewest points of one piece.
 MIN_PIECE_POINTS = 5
+#: Dense method: a line is fitted to its piece without 1 / LINE_TRIM of the points at each end.
+LINE_TRIM = 10
+#: Dense method: an arc between two lines meeting it within this angle (degrees) is refitted
+#: as a fillet tangent to both, kept when its RMS is within FILLET_RMS times the tolerance.
+FILLET_DEG = 20.0
+FILLET_RMS = 1.3
 #: An arc whose radius exceeds this multiple of the size is a line.
 MAX_ARC_RADIUS = 20.0
 #: Joins within this angle (degrees) are tangent (G1): exact vertices, dense points.
@@ -381,8 +387,11 @@ def _turning(q: np.ndarray, w: int) -> np.ndarray:
 
 def _carrier(kind: str, pts: np.ndarray):
     if kind == "line":
-        c = pts.mean(axis=0)
-        _, _, vt = np.linalg.svd(pts - c, full_matrices=False)
+        # the ends of a piece may belong to a neighbouring fillet: fit the middle
+        k = len(pts) // LINE_TRIM if len(pts) >= 3 * LINE_TRIM else 0
+        core = pts[k:len(pts) - k]
+        c = core.mean(axis=0)
+        _, _, vt = np.linalg.svd(core - c, full_matrices=False)
         d = vt[0] if vt[0] @ (pts[-1] - pts[0]) >= 0 else -vt[0]
         return ("line", c, d, pts)
     c, r, _ = fit_circle_2d(pts)
@@ -516,7 +525,61 @@ def _segment_dense(p: np.ndarray, tol: float | None, size: float):
             return _circle(car[1], car[2], p), rms_tol
         return None, rms_tol
     segments = _chain(carriers, size, TANGENT_DEG[1])
+    # fillets: an arc running smoothly into lines on both sides is refitted tangent to them
+    m = len(carriers)
+    changed = False
+    for k, car in enumerate(carriers):
+        a, b = carriers[k - 1], carriers[(k + 1) % m]
+        if car[0] != "arc" or a[0] != "line" or b[0] != "line" or m < 3:
+            continue
+        if max(_join_angle(segments[k - 1], segments[k]),
+               _join_angle(segments[k], segments[(k + 1) % m])) > FILLET_DEG:
+            continue
+        got = _fillet(a, b, car[3], car[2])
+        if got is not None and np.sqrt(np.mean((np.linalg.norm(car[3] - got[0], axis=1)
+                                                 - got[1]) ** 2)) <= FILLET_RMS * rms_tol:
+            carriers[k] = ("arc", got[0], got[1], car[3], car[4])
+            changed = True
+    if changed:
+        segments = _chain(carriers, size, TANGENT_DEG[1])
     return {"segments": segments}, rms_tol
+
+
+def _fillet(a, b, pts: np.ndarray, r0: float):
+    """Circle tangent to lines ``a`` (before) and ``b`` (after) fitted to ``pts``: (c, r)."""
+    d1, d2 = a[2], b[2]
+    cosang = float(d1 @ d2)
+    if cosang < -0.999:  # antiparallel sides (a slot's end): centre on the mid-line
+        nrm = np.array([-d1[1], d1[0]])
+        off = float((b[1] - a[1]) @ nrm)
+        r = 0.5 * abs(off)
+        mid = a[1] + 0.5 * off * nrm
+        c0, _, _ = fit_circle_2d(pts)
+        c = mid + float((c0 - mid) @ d1) * d1
+        return c, r
+    mat = np.column_stack([d1, -d2])
+    if abs(np.linalg.det(mat)) < 1e-9:
+        return None
+    x = a[1] + np.linalg.solve(mat, b[1] - a[1])[0] * d1
+    bis = d2 - d1
+    bis = bis / np.linalg.norm(bis)
+    half = 0.5 * math.acos(float(np.clip(-cosang, -1.0, 1.0)))  # half the inner angle
+    if not math.sin(half) > 1e-6:
+        return None
+    k = 1.0 / math.sin(half)
+    r = r0
+    for _ in range(20):  # Gauss-Newton on r: residual |p - c(r)| - r, c(r) = x + bis k r
+        dv = pts - (x + bis * k * r)
+        dist = np.maximum(np.linalg.norm(dv, axis=1), 1e-300)
+        res = dist - r
+        jac = -(dv @ bis) * k / dist - 1.0
+        step = -float(jac @ res) / float(jac @ jac)
+        r += step
+        if abs(step) < 1e-12 * max(abs(r), 1e-300):
+            break
+    if not (np.isfinite(r) and r > 0):
+        return None
+    return x + bis * k * r, r
 
 
 # --------------------------------------------------------------------------------------------
