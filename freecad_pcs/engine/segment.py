@@ -52,6 +52,9 @@ MAX_SEGMENTS_EXACT = 40
 DUPLICATE_TOL = 1e-9
 #: A vertex closer than this share of the size to the chord of its neighbours is dropped.
 COLLINEAR_TOL = 1e-6
+#: A vertex turning by less than this (degrees) is dropped too: float32 meshes far from their
+#: origin put slice points a few 1e-9 off a chord, more than COLLINEAR_TOL of a small hole.
+COLLINEAR_DEG = 0.1
 #: Largest turning (degrees) between two chords of one arc (8 chords make a circle).
 MAX_CHORD_TURN_DEG = 46.0
 #: Fewest chords of a full circle; a closed run of fewer equal chords is a regular polygon.
@@ -70,6 +73,9 @@ DENSE_TOL = 1e-3
 NOISE_FACTOR = 1.4
 #: Dense method: points of the resampled loop (clipped to this range from the input count).
 DENSE_POINTS = (120, 400)
+#: Dense method: a circle within this RMS (and max) share of its radius, whatever the tolerance.
+CIRCLE_RMS_TOL = 0.01
+CIRCLE_MAX_TOL = 0.025
 #: Dense method: fewest points of one piece.
 MIN_PIECE_POINTS = 5
 #: Dense method: a line is fitted to its piece without 1 / LINE_TRIM of the points at each end.
@@ -120,7 +126,9 @@ def _line(start, end) -> dict:
 
 
 def _clean(p: np.ndarray, size: float) -> np.ndarray:
-    """Drop repeated points and vertices on the chord of their neighbours (cyclic)."""
+    """Drop repeated points and vertices on the chord of their neighbours (cyclic): closer
+    than :data:`COLLINEAR_TOL` of the size to it, or turning by less than
+    :data:`COLLINEAR_DEG`; never two neighbours in one pass, so an arc is not eroded."""
     keep = np.linalg.norm(p - np.roll(p, 1, axis=0), axis=1) > DUPLICATE_TOL * size
     p = p[keep] if keep.any() else p[:1]
     while len(p) > 3:
@@ -131,7 +139,10 @@ def _clean(p: np.ndarray, size: float) -> np.ndarray:
                        np.linalg.norm(p - a, axis=1))
         # a vertex on the chord between its neighbours (not a spike back along it)
         t = ((p - a) * ab).sum(axis=1) / np.maximum(lab ** 2, 1e-300)
-        drop = (dev <= COLLINEAR_TOL * size) & (t > 0) & (t < 1)
+        ea, eb = p - a, b - p
+        turn = np.abs(np.arctan2(_cross(ea, eb), (ea * eb).sum(axis=1)))
+        flat = (dev <= COLLINEAR_TOL * size) | (turn <= math.radians(COLLINEAR_DEG))
+        drop = flat & (t > 0) & (t < 1)
         if not drop.any():
             break
         # never drop two neighbours in one pass
@@ -484,15 +495,32 @@ def _dense_points(v: np.ndarray, target: tuple) -> np.ndarray:
     return np.vstack(out)
 
 
-def _segment_dense(p: np.ndarray, tol: float | None, size: float):
-    """Fewest lines / arcs within a noise-aware tolerance of a counter-clockwise loop."""
-    sigma = normal_noise(p)
+def _segment_dense(p: np.ndarray, tol: float | None, size: float, noisy: bool = True):
+    """Fewest lines / arcs of a counter-clockwise loop: within ``tol`` if given, else within
+    the floor :data:`DENSE_TOL` of the size (exact data), else (``noisy``) within the noise
+    tolerance."""
     q = _dense_points(p, DENSE_POINTS)
+    if tol is not None:
+        return _dense_pieces(p, q, tol, size)
+    floor = DENSE_TOL * size
+    got = _dense_pieces(p, q, floor, size)
+    if not noisy or got is not None and (got.get("type") == "circle"
+                                         or len(got["segments"]) <= MAX_SEGMENTS):
+        return got
+    noise = NOISE_FACTOR * normal_noise(q)
+    return _dense_pieces(p, q, noise, size) if noise > floor else got
+
+
+def _dense_pieces(p: np.ndarray, q: np.ndarray, rms_tol: float, size: float):
+    """The dense method at one RMS tolerance: circle, ``{"segments": [...]}`` or None."""
     n = len(q)
-    rms_tol = tol if tol is not None else max(DENSE_TOL * size, NOISE_FACTOR * sigma)
     c, r, rms = fit_circle_2d(q)
-    if np.isfinite(rms) and rms <= rms_tol and r < MAX_ARC_RADIUS * size:
-        return _circle(c, r, p), rms_tol
+    if np.isfinite(rms) and r < MAX_ARC_RADIUS * size:
+        # a coarse tessellation (chords between slice points) is a tolerance of its own
+        worst = np.abs(np.linalg.norm(q - c, axis=1) - r).max()
+        if rms <= max(rms_tol, CIRCLE_RMS_TOL * r) and worst <= max(
+                4 * rms_tol, CIRCLE_MAX_TOL * r):
+            return _circle(c, r, p)
     # work in a centred, unit-size frame: the moment sums stay well conditioned
     mu = q.mean(axis=0)
     qn = (q - mu) / size
@@ -511,10 +539,10 @@ def _segment_dense(p: np.ndarray, tol: float | None, size: float):
         # again from a cut of this solution: a true join, so no primitive is cut in two
         start = (start + pieces[len(pieces) // 2][0]) % n
     if best is None:
-        return None, rms_tol
+        return None
     start, pieces = best[0]
     if len(pieces) > MAX_SEGMENTS:
-        return None, rms_tol
+        return None
     carriers = []
     for i, j, kind in pieces:
         pts = q[(start + np.arange(i, j + 1)) % n]
@@ -522,8 +550,8 @@ def _segment_dense(p: np.ndarray, tol: float | None, size: float):
     if len(carriers) == 1:
         car = carriers[0]
         if car[0] == "arc":
-            return _circle(car[1], car[2], p), rms_tol
-        return None, rms_tol
+            return _circle(car[1], car[2], p)
+        return None
     segments = _chain(carriers, size, TANGENT_DEG[1])
     # fillets: an arc running smoothly into lines on both sides is refitted tangent to them
     m = len(carriers)
@@ -542,7 +570,7 @@ def _segment_dense(p: np.ndarray, tol: float | None, size: float):
             changed = True
     if changed:
         segments = _chain(carriers, size, TANGENT_DEG[1])
-    return {"segments": segments}, rms_tol
+    return {"segments": segments}
 
 
 def _fillet(a, b, pts: np.ndarray, r0: float):
@@ -580,6 +608,18 @@ def _fillet(a, b, pts: np.ndarray, r0: float):
     if not (np.isfinite(r) and r > 0):
         return None
     return x + bis * k * r, r
+
+
+def _smooth_polygon(vertex: dict | None) -> bool:
+    """A chain of many lines and no arc that never turns by a corner: a sparse scan of a smooth
+    loop (worth the dense method) rather than a CAD polygon."""
+    if vertex is None:
+        return False
+    segs = vertex["segments"]
+    if len(segs) < MIN_CIRCLE_CHORDS or any(s["type"] != "line" for s in segs):
+        return False
+    m = len(segs)
+    return all(_join_angle(segs[i], segs[(i + 1) % m]) <= MAX_CHORD_TURN_DEG for i in range(m))
 
 
 # --------------------------------------------------------------------------------------------
@@ -652,18 +692,19 @@ def segment_loop(points2d, closed: bool = True, tol: float | None = None) -> dic
         v, p = v[::-1].copy(), p[::-1].copy()
     size = profile_size(resample_closed(v, 256))
     vertex = _segment_vertices(v, tol if tol is not None else VERTEX_TOL * size, size)
-    if vertex is not None and (vertex.get("type") == "circle"
-                               or len(vertex["segments"]) <= MAX_SEGMENTS // 2):
-        return vertex if vertex.get("type") == "circle" else _finish(
-            vertex["segments"], p, TANGENT_DEG[0])
-    dense, _ = _segment_dense(v, tol, size)
+    if vertex is not None and vertex.get("type") == "circle":
+        return vertex
+    n_vertex = len(vertex["segments"]) if vertex is not None else math.inf
+    if n_vertex <= MAX_SEGMENTS and not _smooth_polygon(vertex):
+        return _finish(vertex["segments"], p, TANGENT_DEG[0])
+    # a short exact chain is the truth: no noise tolerance (corners would inflate it)
+    dense = _segment_dense(v, tol, size, noisy=n_vertex > MAX_SEGMENTS_EXACT)
     if dense is not None and dense.get("type") == "circle":
         return dense
-    n_vertex = len(vertex["segments"]) if vertex is not None else math.inf
     n_dense = len(dense["segments"]) if dense is not None else math.inf
     if n_vertex <= MAX_SEGMENTS and n_vertex <= n_dense:
         return _finish(vertex["segments"], p, TANGENT_DEG[0])
-    if dense is not None:
+    if dense is not None and n_dense <= MAX_SEGMENTS:
         return _finish(dense["segments"], p, TANGENT_DEG[1])
     if n_vertex <= MAX_SEGMENTS_EXACT:
         return _finish(vertex["segments"], p, TANGENT_DEG[0])
