@@ -278,23 +278,71 @@ def _segment_vertices(v: np.ndarray, tol: float, size: float) -> dict | None:
             continue
         arcs[(i - 1) % m] = got
         avail[np.arange(i - 1, j + 2) % m] = False
-    segments = []
+    # pieces (kind, first vertex, chords), then neighbours merged where one circle fits
+    pieces = []
     k = m - 1 if (m - 1) in arcs else 0
     stop = k + m
     while k < stop:
         if k % m in arcs:
-            b, c, r, ccw = arcs[k % m]
-            segments.append(_arc(v[k % m], v[b % m], c, r, ccw))
-            k += (b - k) % m or m
+            n_ch = (arcs[k % m][0] - k) % m or m
+            pieces.append(["arc", k, n_ch, arcs[k % m][1:]])
+            k += n_ch
         else:
-            segments.append(_line(v[k % m], v[(k + 1) % m]))
+            pieces.append(["line", k, 1, None])
             k += 1
+    pieces = _merge_arcs(pieces, v, turn, tol, size)
+    if len(pieces) == 1:
+        c, r, _ = pieces[0][3]
+        return _circle(c, r, v) if m >= MIN_CIRCLE_CHORDS else None
+    segments = []
+    for kind, k, n_ch, fit in pieces:
+        a, b = v[k % m], v[(k + n_ch) % m]
+        segments.append(_line(a, b) if kind == "line" else _arc(a, b, *fit))
     if len(segments) < 2:
         return None
     # the chain shares end points exactly
     for i in range(len(segments)):
         segments[i]["end"] = list(segments[(i + 1) % len(segments)]["start"])
     return {"segments": segments}
+
+
+def _merge_arcs(pieces: list, v: np.ndarray, turn: np.ndarray, tol: float, size: float):
+    """Merge an arc with its neighbour (arc, or a single chord) when all their vertices lie on
+    one circle within ``tol`` and turn the same way by at most a chord's turning: a circle
+    split in two tessellated edges (a seam), an odd chord at the end of an arc."""
+    m = len(v)
+    changed = True
+    while changed and len(pieces) > 1:
+        changed = False
+        for i in range(len(pieces)):
+            a, b = pieces[i], pieces[(i + 1) % len(pieces)]
+            if "arc" not in (a[0], b[0]) or (a[0] == "line" and a[2] > 1) or (
+                    b[0] == "line" and b[2] > 1):
+                continue
+            n_ch = a[2] + b[2]
+            if n_ch > m:
+                continue
+            idx = (a[1] + np.arange(n_ch + 1)) % m
+            inner = turn[idx[1:-1]] if n_ch < m else turn[idx[:-1]]
+            ccw = bool(np.mean(inner) > 0)
+            if not (np.all(inner > 0) if ccw else np.all(inner < 0)):
+                continue
+            if np.abs(inner).max() > math.radians(MAX_CHORD_TURN_DEG):
+                continue
+            pts = v[idx[:-1]] if n_ch == m else v[idx]
+            c, r, _ = fit_circle_2d(pts)
+            if not (np.isfinite(r) and r < MAX_ARC_RADIUS * size):
+                continue
+            if np.abs(np.linalg.norm(pts - c, axis=1) - r).max() > tol:
+                continue
+            merged = ["arc", a[1], n_ch, (c, r, ccw)]
+            if i + 1 < len(pieces):
+                pieces[i:i + 2] = [merged]
+            else:  # the last piece with the first
+                pieces = [merged] + pieces[1:-1]
+            changed = True
+            break
+    return pieces
 
 
 # --------------------------------------------------------------------------------------------

@@ -149,6 +149,26 @@ def test_circle_sliced_mid_height_has_points_inside_its_chords():
     np.testing.assert_allclose(prim["radius"], 5.0, rtol=1e-6)
 
 
+@pytest.mark.parametrize("split, first, second", [(2.0, 8, 12), (2.0, 5, 16),
+                                                   (2 * math.pi - 0.1, 24, 1)])
+def test_circle_tessellated_as_two_edges(split, first, second):
+    # a seam splits the circle in two edges of different chord counts (or one odd chord)
+    a = _arc_points((1.0, 2.0), 7.0, 0.0, split, first)
+    b = _arc_points((1.0, 2.0), 7.0, split, 2 * math.pi, second)
+    prim = segment_loop(np.vstack([a[:-1], b[:-1]]))
+    assert prim["type"] == "circle"
+    np.testing.assert_allclose(prim["radius"], 7.0, rtol=1e-9)
+
+
+def test_fillet_of_two_tessellated_edges_is_one_arc():
+    fil = np.vstack([_arc_points((40.0, 20.0), 10.0, 0.0, 0.6, 2)[:-1],
+                     _arc_points((40.0, 20.0), 10.0, 0.6, math.pi / 2, 5)])
+    p = np.vstack([[[0.0, 0.0], [50.0, 0.0]], fil, [[0.0, 30.0]]])
+    prim = segment_loop(p)
+    assert check_chain(prim) == ["line", "line", "arc", "line", "line"]
+    np.testing.assert_allclose(prim["segments"][2]["radius"], 10.0, rtol=1e-9)
+
+
 def test_hexagon_is_six_equal_lines():
     prim = segment_loop(hexagon(10.0))
     assert check_chain(prim) == ["line"] * 6
