@@ -69,8 +69,9 @@ CHORD_TURN_TOL = 0.15
 VERTEX_TOL = 1e-4
 #: Dense method: RMS tolerance of a piece, share of the size (floor of the noise tolerance).
 DENSE_TOL = 1e-3
-#: Dense method: RMS tolerance of a piece is at least this multiple of the estimated noise.
-NOISE_FACTOR = 1.4
+#: Dense method: a piece of k points with noise sigma is within RMS
+#: ``sigma sqrt(1 + CHI_K sqrt(2 / k))`` (chi-square test at CHI_K standard deviations).
+CHI_K = 3.0
 #: Dense method: points of the resampled loop (clipped to this range from the input count).
 DENSE_POINTS = (120, 400)
 #: Dense method: a circle within this RMS (and max) share of its radius, whatever the tolerance.
@@ -82,7 +83,7 @@ MIN_PIECE_POINTS = 5
 LINE_TRIM = 10
 #: Dense method: an arc between two lines meeting it within this angle (degrees) is refitted
 #: as a fillet tangent to both, kept when its RMS is within FILLET_RMS times the tolerance.
-FILLET_DEG = 20.0
+FILLET_DEG = 45.0
 FILLET_RMS = 1.3
 #: An arc whose radius exceeds this multiple of the size is a line.
 MAX_ARC_RADIUS = 20.0
@@ -396,8 +397,10 @@ def _piece_costs(sums: np.ndarray, max_radius: float):
     return line_rms, arc_rms
 
 
-def _dp_cuts(pre: np.ndarray, n: int, start: int, tol: float, max_radius: float):
-    """Fewest pieces (then least error) covering the loop from ``start`` round to ``start``.
+def _dp_cuts(pre: np.ndarray, n: int, start: int, tol: float, max_radius: float,
+             sigma: float = 0.0):
+    """Fewest pieces (then least error) covering the loop from ``start`` round to ``start``,
+    each within RMS ``max(tol, chi-square bound of sigma for its point count)``.
 
     Returns
     -------
@@ -409,10 +412,11 @@ def _dp_cuts(pre: np.ndarray, n: int, start: int, tol: float, max_radius: float)
     # sums over points i..j inclusive of the unrolled loop: pre[idx[j] + 1] - pre[idx[i]]
     sums = pre[idx[None, :] + 1] - pre[idx[:, None]]  # (n + 1, n + 1, 10)
     line_rms, arc_rms = _piece_costs(sums, max_radius)
+    jj, ii = np.meshgrid(np.arange(n + 1), np.arange(n + 1))
+    tol = np.maximum(tol, _chi_tol(sigma, jj - ii + 1))
     is_line = line_rms <= tol
     cost = np.where(is_line, line_rms, arc_rms)
     valid = (cost <= tol)
-    jj, ii = np.meshgrid(np.arange(n + 1), np.arange(n + 1))
     valid &= (jj - ii) >= MIN_PIECE_POINTS - 1
     count = np.full(n + 1, np.inf)
     err = np.full(n + 1, np.inf)
@@ -555,19 +559,27 @@ def _segment_dense(p: np.ndarray, tol: float | None, size: float, noisy: bool = 
     if not noisy or got is not None and (got.get("type") == "circle"
                                          or len(got["segments"]) <= MAX_SEGMENTS):
         return got
-    noise = NOISE_FACTOR * normal_noise(q)
-    return _dense_pieces(p, q, noise, size) if noise > floor else got
+    sigma = normal_noise(q)
+    return _dense_pieces(p, q, floor, size, sigma) if _chi_tol(sigma, len(q)) > floor else got
 
 
-def _dense_pieces(p: np.ndarray, q: np.ndarray, rms_tol: float, size: float):
-    """The dense method at one RMS tolerance: circle, ``{"segments": [...]}`` or None."""
+def _chi_tol(sigma: float, count) -> float:
+    """RMS a piece of ``count`` points with noise ``sigma`` stays below (chi-square test)."""
+    return sigma * np.sqrt(1.0 + CHI_K * np.sqrt(2.0 / np.maximum(count, 1)))
+
+
+def _dense_pieces(p: np.ndarray, q: np.ndarray, rms_tol: float, size: float,
+                  sigma: float = 0.0):
+    """The dense method at one RMS tolerance ``max(rms_tol, chi-square bound of sigma)``:
+    circle, ``{"segments": [...]}`` or None."""
     n = len(q)
     c, r, rms = fit_circle_2d(q)
     if np.isfinite(rms) and r < MAX_ARC_RADIUS * size:
         # a coarse tessellation (chords between slice points) is a tolerance of its own
         worst = np.abs(np.linalg.norm(q - c, axis=1) - r).max()
-        if rms <= max(rms_tol, CIRCLE_RMS_TOL * r) and worst <= max(
-                4 * rms_tol, CIRCLE_MAX_TOL * r):
+        tol_all = max(rms_tol, _chi_tol(sigma, n))
+        if rms <= max(tol_all, CIRCLE_RMS_TOL * r) and worst <= max(
+                4 * tol_all, CIRCLE_MAX_TOL * r):
             return _circle(c, r, p)
     # work in a centred, unit-size frame: the moment sums stay well conditioned
     mu = q.mean(axis=0)
@@ -577,7 +589,7 @@ def _dense_pieces(p: np.ndarray, q: np.ndarray, rms_tol: float, size: float):
     start = int(np.argmax(_turning(q, w)))
     best = None
     for _ in range(2):
-        pieces, score = _dp_cuts(pre, n, start, rms_tol / size, MAX_ARC_RADIUS)
+        pieces, score = _dp_cuts(pre, n, start, rms_tol / size, MAX_ARC_RADIUS, sigma / size)
         if pieces is None:
             break
         if best is None or score < best[1]:
@@ -612,8 +624,9 @@ def _dense_pieces(p: np.ndarray, q: np.ndarray, rms_tol: float, size: float):
                _join_angle(segments[k], segments[(k + 1) % m])) > FILLET_DEG:
             continue
         got = _fillet(a, b, car[3], car[2])
+        tol_k = FILLET_RMS * max(rms_tol, float(_chi_tol(sigma, len(car[3]))))
         if got is not None and np.sqrt(np.mean((np.linalg.norm(car[3] - got[0], axis=1)
-                                                 - got[1]) ** 2)) <= FILLET_RMS * rms_tol:
+                                                 - got[1]) ** 2)) <= tol_k:
             carriers[k] = ("arc", got[0], got[1], car[3], car[4])
             changed = True
     if changed:
