@@ -77,6 +77,8 @@ DENSE_POINTS = (120, 400)
 #: Dense method: a circle within this RMS (and max) share of its radius, whatever the tolerance.
 CIRCLE_RMS_TOL = 0.01
 CIRCLE_MAX_TOL = 0.025
+#: Dense method: dynamic programmes from this many start points (the best is kept).
+DP_STARTS = 3
 #: Dense method: fewest points of one piece.
 MIN_PIECE_POINTS = 5
 #: Dense method: a line is fitted to its piece without 1 / LINE_TRIM of the points at each end.
@@ -85,6 +87,8 @@ LINE_TRIM = 10
 #: as a fillet tangent to both, kept when its RMS is within FILLET_RMS times the tolerance.
 FILLET_DEG = 45.0
 FILLET_RMS = 1.3
+#: Dense method: rounds of reassigning points to their nearest segment and refitting.
+REFINE_ROUNDS = 3
 #: An arc whose radius exceeds this multiple of the size is a line.
 MAX_ARC_RADIUS = 20.0
 #: Joins within this angle (degrees) are tangent (G1): exact vertices, dense points.
@@ -379,14 +383,17 @@ def _piece_costs(sums: np.ndarray, max_radius: float):
         cxx, cxy, cyy = sxx / n - mx * mx, sxy / n - mx * my, syy / n - my * my
         lam = 0.5 * (cxx + cyy - np.sqrt((cxx - cyy) ** 2 + 4 * cxy * cxy))
         line_rms = np.sqrt(np.maximum(lam, 0.0))
-        # Kasa: x^2 + y^2 = A x + B y + C in least squares
-        mat = np.stack([np.stack([sxx, sxy, sx], -1), np.stack([sxy, syy, sy], -1),
-                        np.stack([sx, sy, n], -1)], -2)
-        rhs = np.stack([szx, szy, sz], -1)
-        det = np.linalg.det(mat)
+        # Kasa: x^2 + y^2 = A x + B y + C in least squares; normal equations by Cramer's rule
+        # (symmetric [[sxx, sxy, sx], [sxy, syy, sy], [sx, sy, n]], right side [szx, szy, sz])
+        c00, c01, c02 = syy * n - sy * sy, sy * sx - sxy * n, sxy * sy - sx * syy
+        c11, c12, c22 = sxx * n - sx * sx, sxy * sx - sxx * sy, sxx * syy - sxy * sxy
+        det = sxx * c00 + sxy * c01 + sx * c02
         ok = np.abs(det) > 1e-14 * np.maximum(n, 1.0) ** 3
-        safe = np.where(ok[..., None, None], mat, np.eye(3))
-        sol = np.linalg.solve(safe, rhs[..., None])[..., 0]
+        inv = 1.0 / np.where(ok, det, 1.0)
+        sol = np.stack([(c00 * szx + c01 * szy + c02 * sz) * inv,
+                        (c01 * szx + c11 * szy + c12 * sz) * inv,
+                        (c02 * szx + c12 * szy + c22 * sz) * inv], -1)
+        rhs = np.stack([szx, szy, sz], -1)
         sse = np.maximum(szz - (sol * rhs).sum(-1), 0.0)
         a, b = 0.5 * sol[..., 0], 0.5 * sol[..., 1]
         r2 = sol[..., 2] + a * a + b * b
@@ -397,47 +404,61 @@ def _piece_costs(sums: np.ndarray, max_radius: float):
     return line_rms, arc_rms
 
 
-def _dp_cuts(pre: np.ndarray, n: int, start: int, tol: float, max_radius: float,
-             sigma: float = 0.0):
-    """Fewest pieces (then least error) covering the loop from ``start`` round to ``start``,
-    each within RMS ``max(tol, chi-square bound of sigma for its point count)``.
+def _cost_table(pre: np.ndarray, n: int, tol: float, max_radius: float, sigma: float):
+    """Which pieces fit, as a line or not, and their squared error, for every piece.
+
+    Piece ``(a, k)`` holds the ``k + 1`` points ``a .. a + k`` (modulo ``n``) of the loop.
+
+    Returns
+    -------
+    is_line, valid : (n, n + 1) bool
+    sse : (n, n + 1) float
+        ``count * rms^2`` of the chosen fit (0 where not valid).
+    """
+    a = np.arange(n)[:, None]
+    k = np.arange(n + 1)[None, :]
+    sums = pre[a + k + 1] - pre[a]  # (n, n + 1, 10)
+    line_rms, arc_rms = _piece_costs(sums, max_radius)
+    tol = np.maximum(tol, _chi_tol(sigma, k + 1))
+    is_line = line_rms <= tol
+    cost = np.where(is_line, line_rms, arc_rms)
+    valid = (cost <= tol) & (k >= MIN_PIECE_POINTS - 1)
+    sse = np.where(valid, cost, 0.0) ** 2 * (k + 1)
+    return is_line, valid, sse
+
+
+def _dp_cuts(table, n: int, start: int):
+    """Fewest pieces (then least error) covering the loop from ``start`` round to ``start``.
 
     Returns
     -------
     list of (i, j, kind) or None
         Pieces as point indices ``i < j`` of the loop unrolled from ``start`` (``i, j`` in
         ``0..n``; points ``i..j`` inclusive), ``kind`` ``"line"`` or ``"arc"``.
+    score : (count, squared error) or inf
     """
-    idx = start + np.arange(n + 1)
-    # sums over points i..j inclusive of the unrolled loop: pre[idx[j] + 1] - pre[idx[i]]
-    sums = pre[idx[None, :] + 1] - pre[idx[:, None]]  # (n + 1, n + 1, 10)
-    line_rms, arc_rms = _piece_costs(sums, max_radius)
-    jj, ii = np.meshgrid(np.arange(n + 1), np.arange(n + 1))
-    tol = np.maximum(tol, _chi_tol(sigma, jj - ii + 1))
-    is_line = line_rms <= tol
-    cost = np.where(is_line, line_rms, arc_rms)
-    valid = (cost <= tol)
-    valid &= (jj - ii) >= MIN_PIECE_POINTS - 1
+    is_line, valid, sse = table
     count = np.full(n + 1, np.inf)
     err = np.full(n + 1, np.inf)
     prev = np.full(n + 1, -1)
     count[0], err[0] = 0.0, 0.0
-    sse = np.where(valid, cost, 0.0) ** 2 * (jj - ii + 1)
     for j in range(1, n + 1):
-        ok = valid[:j, j] & np.isfinite(count[:j])
+        i = np.arange(j)
+        a, k = (start + i) % n, j - i
+        ok = valid[a, k] & np.isfinite(count[:j])
         if not ok.any():
             continue
         cand = np.flatnonzero(ok)
         c = count[cand] + 1
-        e = err[cand] + sse[cand, j]
-        best = cand[np.lexsort((e, c))[0]]
-        count[j], err[j], prev[j] = count[best] + 1, err[best] + sse[best, j], best
+        e = err[cand] + sse[a[cand], k[cand]]
+        best = int(np.lexsort((e, c))[0])
+        count[j], err[j], prev[j] = c[best], e[best], cand[best]
     if not np.isfinite(count[n]):
         return None, math.inf
     pieces, j = [], n
     while j > 0:
         i = int(prev[j])
-        pieces.append((i, j, "line" if is_line[i, j] else "arc"))
+        pieces.append((i, j, "line" if is_line[(start + i) % n, j - i] else "arc"))
         j = i
     return pieces[::-1], (count[n], err[n])
 
@@ -467,10 +488,9 @@ def _junction(a, b, size: float, tangent_deg: float) -> np.ndarray:
     near = 0.5 * (a[3][-1] + b[3][0])
     x = None
     if a[0] == "line" and b[0] == "line":
-        mat = np.column_stack([a[2], -b[2]])
-        if abs(np.linalg.det(mat)) > 1e-9:
-            s = np.linalg.solve(mat, b[1] - a[1])
-            x = a[1] + s[0] * a[2]
+        det = float(_cross(a[2], b[2]))
+        if abs(det) > 1e-9:
+            x = a[1] + float(_cross(b[1] - a[1], b[2])) / det * a[2]
     elif a[0] == "line" or b[0] == "line":
         ln, ar = (a, b) if a[0] == "line" else (b, a)
         foot = ln[1] + ((ar[1] - ln[1]) @ ln[2]) * ln[2]
@@ -555,12 +575,15 @@ def _segment_dense(p: np.ndarray, tol: float | None, size: float, noisy: bool = 
     if tol is not None:
         return _dense_pieces(p, q, tol, size)
     floor = DENSE_TOL * size
-    got = _dense_pieces(p, q, floor, size)
-    if not noisy or got is not None and (got.get("type") == "circle"
-                                         or len(got["segments"]) <= MAX_SEGMENTS):
-        return got
-    sigma = normal_noise(q)
-    return _dense_pieces(p, q, floor, size, sigma) if _chi_tol(sigma, len(q)) > floor else got
+    sigma = normal_noise(q) if noisy else 0.0
+    if not _chi_tol(sigma, len(q)) > 2 * floor:  # noise well below the floor (or not asked)
+        got = _dense_pieces(p, q, floor, size)
+        if not noisy or got is not None and (got.get("type") == "circle"
+                                             or len(got["segments"]) <= MAX_SEGMENTS):
+            return got
+        if not _chi_tol(sigma, len(q)) > floor:
+            return got
+    return _dense_pieces(p, q, floor, size, sigma)
 
 
 def _chi_tol(sigma: float, count) -> float:
@@ -585,19 +608,24 @@ def _dense_pieces(p: np.ndarray, q: np.ndarray, rms_tol: float, size: float,
     mu = q.mean(axis=0)
     qn = (q - mu) / size
     pre = _prefix(np.vstack([qn, qn, qn[:1]]))
+    table = _cost_table(pre, n, rms_tol / size, MAX_ARC_RADIUS, sigma / size)
     w = max(2, n // 50)
-    start = int(np.argmax(_turning(q, w)))
+    starts = [int(np.argmax(_turning(q, w)))]
     best = None
-    for _ in range(2):
-        pieces, score = _dp_cuts(pre, n, start, rms_tol / size, MAX_ARC_RADIUS, sigma / size)
+    tried = set()
+    while starts and len(tried) < DP_STARTS:
+        start = starts.pop(0)
+        if start in tried:
+            continue
+        tried.add(start)
+        pieces, score = _dp_cuts(table, n, start)
         if pieces is None:
-            break
+            continue
         if best is None or score < best[1]:
             best = ((start, pieces), score)
-        if len(pieces) < 2:
-            break
-        # again from a cut of this solution: a true join, so no primitive is cut in two
-        start = (start + pieces[len(pieces) // 2][0]) % n
+        # again from cuts of this solution: true joins, so no primitive is cut in two
+        cuts = [(start + i) % n for i, _, _ in pieces[1:]]
+        starts += [cuts[len(cuts) * f // 3] for f in (1, 2)] if cuts else []
     if best is None:
         return None
     start, pieces = best[0]
@@ -612,8 +640,56 @@ def _dense_pieces(p: np.ndarray, q: np.ndarray, rms_tol: float, size: float,
         if car[0] == "arc":
             return _circle(car[1], car[2], p)
         return None
+    def tol_of(count):
+        return max(rms_tol, float(_chi_tol(sigma, count)))
+
+    carriers, segments = _with_fillets(carriers, size, tol_of)
+    err = _rms(q, segments)
+    # refinement: each point to its nearest segment, carriers refitted, while the fit improves
+    for _ in range(REFINE_ROUNDS):
+        dist = np.stack([_segment_distances(q, [s]) for s in segments], axis=1)
+        owner = np.argmin(dist, axis=1)
+        refit = []
+        for k, car in enumerate(carriers):
+            pts = q[owner == k]
+            if len(pts) < MIN_PIECE_POINTS:
+                break
+            if car[0] == "line":
+                c = pts.mean(axis=0)
+                _, _, vt = np.linalg.svd(pts - c, full_matrices=False)
+                d = vt[0] if vt[0] @ car[2] >= 0 else -vt[0]
+                refit.append(("line", c, d, pts[np.argsort((pts - c) @ d)]))
+            else:
+                cc, rr, _ = fit_circle_2d(pts)
+                if not (np.isfinite(rr) and rr < MAX_ARC_RADIUS * size):
+                    break
+                ang = np.arctan2(pts[:, 1] - cc[1], pts[:, 0] - cc[0])
+                # order along the arc: angles unwrapped from the one opposite the largest gap
+                order = np.argsort(ang)
+                gaps = np.diff(np.concatenate([ang[order], ang[order[:1]] + 2 * math.pi]))
+                order = np.roll(order, -(int(np.argmax(gaps)) + 1))
+                if not car[4]:
+                    order = order[::-1]
+                refit.append(("arc", cc, rr, pts[order], car[4]))
+        if len(refit) != len(carriers):
+            break
+        new_carriers, new_segments = _with_fillets(refit, size, tol_of)
+        new_err = _rms(q, new_segments)
+        if not new_err < err:
+            break
+        carriers, segments, err = new_carriers, new_segments, new_err
+    return {"segments": segments}
+
+
+def _rms(q: np.ndarray, segments: list) -> float:
+    return float(np.sqrt(np.mean(_segment_distances(q, segments) ** 2)))
+
+
+def _with_fillets(carriers: list, size: float, tol_of) -> tuple:
+    """Chain of carriers, with each arc between two lines refitted tangent to them (a fillet)
+    when that keeps its RMS within FILLET_RMS times ``tol_of(point count)``."""
+    carriers = list(carriers)
     segments = _chain(carriers, size, TANGENT_DEG[1])
-    # fillets: an arc running smoothly into lines on both sides is refitted tangent to them
     m = len(carriers)
     changed = False
     for k, car in enumerate(carriers):
@@ -624,14 +700,14 @@ def _dense_pieces(p: np.ndarray, q: np.ndarray, rms_tol: float, size: float,
                _join_angle(segments[k], segments[(k + 1) % m])) > FILLET_DEG:
             continue
         got = _fillet(a, b, car[3], car[2])
-        tol_k = FILLET_RMS * max(rms_tol, float(_chi_tol(sigma, len(car[3]))))
         if got is not None and np.sqrt(np.mean((np.linalg.norm(car[3] - got[0], axis=1)
-                                                 - got[1]) ** 2)) <= tol_k:
+                                                 - got[1]) ** 2)) <= FILLET_RMS * tol_of(
+                                                     len(car[3])):
             carriers[k] = ("arc", got[0], got[1], car[3], car[4])
             changed = True
     if changed:
         segments = _chain(carriers, size, TANGENT_DEG[1])
-    return {"segments": segments}
+    return carriers, segments
 
 
 def _fillet(a, b, pts: np.ndarray, r0: float):
@@ -646,10 +722,10 @@ def _fillet(a, b, pts: np.ndarray, r0: float):
         c0, _, _ = fit_circle_2d(pts)
         c = mid + float((c0 - mid) @ d1) * d1
         return c, r
-    mat = np.column_stack([d1, -d2])
-    if abs(np.linalg.det(mat)) < 1e-9:
+    det = float(_cross(d1, d2))
+    if abs(det) < 1e-9:
         return None
-    x = a[1] + np.linalg.solve(mat, b[1] - a[1])[0] * d1
+    x = a[1] + float(_cross(b[1] - a[1], d2)) / det * d1
     bis = d2 - d1
     bis = bis / np.linalg.norm(bis)
     half = 0.5 * math.acos(float(np.clip(-cosang, -1.0, 1.0)))  # half the inner angle
