@@ -69,6 +69,10 @@ CHORD_TURN_TOL = 0.15
 VERTEX_TOL = 1e-4
 #: Dense method: RMS tolerance of a piece, share of the size (floor of the noise tolerance).
 DENSE_TOL = 1e-3
+#: Dense method: share of the largest chord distances (corners) left out of the noise estimate.
+NOISE_TRIM = 0.1
+#: E[x^2 | |x| < z] / sigma^2 for a normal x and z its two-sided (1 - NOISE_TRIM) quantile.
+_TRIMMED_SECOND_MOMENT = 0.6230154841346838
 #: Dense method: a piece of k points with noise sigma is within RMS
 #: ``sigma sqrt(1 + CHI_K sqrt(2 / k))`` (chi-square test at CHI_K standard deviations).
 CHI_K = 3.0
@@ -529,9 +533,10 @@ def _chain(carriers: list, size: float, tangent_deg: float) -> list:
 def normal_noise(p: np.ndarray) -> float:
     """Robust standard deviation of a closed polyline's points across the curve.
 
-    The distance of each point from the chord of its neighbours two points away is, on a smooth
-    curve, its noise across the curve minus the mean of the neighbours' (variance 1.5 sigma^2);
-    the median absolute value over 0.6745 sqrt(1.5) estimates sigma.
+    The distance ``d`` of each point from the chord of its two neighbours is, on a smooth
+    curve, its noise across the curve minus the mean of the neighbours' (variance
+    ``1.5 sigma^2``). The largest :data:`NOISE_TRIM` share of ``d`` (corners) is dropped and
+    the mean square of the rest rescaled by the truncated normal's second moment.
 
     Parameters
     ----------
@@ -544,12 +549,13 @@ def normal_noise(p: np.ndarray) -> float:
     p = np.asarray(p, dtype=np.float64)
     if len(p) < 5:
         return 0.0
-    a, b = np.roll(p, 2, axis=0), np.roll(p, -2, axis=0)
+    a, b = np.roll(p, 1, axis=0), np.roll(p, -1, axis=0)
     ab = b - a
     lab = np.linalg.norm(ab, axis=1)
     ok = lab > 0
-    dev = np.abs(_cross(ab[ok], (p - a)[ok])) / lab[ok]
-    return float(np.median(dev) / (0.6745 * math.sqrt(1.5))) if len(dev) else 0.0
+    dev = np.sort(np.abs(_cross(ab[ok], (p - a)[ok])) / lab[ok])
+    keep = dev[:max(1, int(len(dev) * (1.0 - NOISE_TRIM)))]
+    return float(np.sqrt(np.mean(keep ** 2) / (1.5 * _TRIMMED_SECOND_MOMENT)))
 
 
 def _dense_points(v: np.ndarray, target: tuple) -> np.ndarray:
@@ -621,6 +627,16 @@ def _dense_pieces(p: np.ndarray, q: np.ndarray, rms_tol: float, size: float,
         pieces, score = _dp_cuts(table, n, start)
         if pieces is None:
             continue
+        if len(pieces) > 2:
+            # the forced cut at the start may split one primitive: merge across it
+            (i0, _, _), (_, j1, _) = pieces[-1], pieces[0]
+            a, k = (start + i0) % n, n - i0 + j1
+            if k <= n and table[1][a, k]:
+                kind = "line" if table[0][a, k] else "arc"
+                # unrolled from the new start a (old index i0): old x -> x - i0 + n
+                start, pieces = a, [(0, k, kind)] + [(i - i0 + n, j - i0 + n, kd)
+                                                    for i, j, kd in pieces[1:-1]]
+                score = (score[0] - 1, score[1])
         if best is None or score < best[1]:
             best = ((start, pieces), score)
         # again from cuts of this solution: true joins, so no primitive is cut in two
