@@ -5,22 +5,29 @@ MODEL (``docs/result-schema.md``, brief ``model.md``): a ``circle``, or a ``poly
 ``line`` / ``arc`` segments forming a closed chain, each segment with a ``tangent`` flag for
 its join with the next one, and the chain's ``fit_error``.
 
-Two methods, the first that gives a small chain wins:
+Two methods; the exact one wins when it gives a small chain:
 
 * **Vertices (CAD tessellation).** A slice of a CAD mesh has exact vertices: a straight edge is
   one long chord (plus collinear points where the slice crosses triangle diagonals, removed
-  first), an arc or a circle is a run of chords of *equal length* and *equal turning*. Runs
-  of such chords (turning at most :data:`MAX_CHORD_TURN_DEG` each) whose vertices lie on one
-  circle become arcs with their end points at the original vertices (the tangent points of a
-  fillet), the other edges become lines; a loop that is one run of at least
-  :data:`MIN_CIRCLE_CHORDS` chords is a circle. Works on the original vertices, never
-  resampled, so a 2-chord fillet or an 8-chord hole is recognised exactly.
-* **Dense points (scans).** The loop is resampled equally spaced and cut into the fewest
-  pieces each fitted by a line or a circle within a noise-aware RMS tolerance (at least
-  :data:`NOISE_FACTOR` times the estimated noise): an exact dynamic programme over all cut
-  points, each piece's line / algebraic circle fit computed in O(1) from prefix sums. The
-  carriers are refitted (line SVD, geometric circle) and joined at their intersections, at the
-  tangent point where a line runs smoothly into an arc.
+  first, also float32 ones a hair off the chord), an arc or a circle is a run of chords of
+  *equal length* and *equal turning*. Runs of such chords (turning at most
+  :data:`MAX_CHORD_TURN_DEG` each; two chords only as a fillet, tangent at an end) whose
+  vertices lie on one circle become arcs with their end points at the original vertices (a
+  fillet's tangent points); best runs first (chords plus tangent ends), so a fillet's
+  chord-line-chord neighbour never steals its chords. Neighbouring arcs (or an odd chord) on one
+  circle are merged (a circle tessellated as two edges). The other edges are lines; a loop that
+  is one run of at least :data:`MIN_CIRCLE_CHORDS` chords is a circle. Works on the original
+  vertices, never resampled, so a 2-chord fillet or an 8-chord hole is recognised exactly.
+* **Dense points (scans, or exact loops of too many edges).** The loop (decimated to at most
+  400 points, long edges subdivided) is cut into the fewest pieces each fitted by a line or a
+  circle within an RMS tolerance: :data:`DENSE_TOL` of the size for exact data, else a
+  chi-square bound of the estimated noise (:func:`normal_noise`) for the piece's point count,
+  tighter for long pieces. An exact dynamic programme over all cut points (from
+  :data:`DP_STARTS` start points), each piece's line / algebraic (Kasa) circle fit in O(1) from
+  prefix sums. The carriers are refitted (line SVD, geometric circle), an arc between two lines
+  refitted as a fillet tangent to both, points reassigned to their nearest segment and refitted
+  while the fit improves, and the carriers joined at their intersections (at the tangent point
+  where a line runs smoothly into an arc).
 
 Every tolerance is relative to the loop's size (or given in the loop's units), so a loop scaled
 by any factor gives the same segments, scaled. The module imports only numpy.
@@ -788,12 +795,13 @@ def segment_loop(points2d, closed: bool = True, tol: float | None = None) -> dic
     2. *Vertex method* (see the module docstring): runs of equal chords whose vertices lie on
        one circle within ``tol`` (default :data:`VERTEX_TOL` of the size) become arcs, the
        other edges lines; a loop that is one run of >= :data:`MIN_CIRCLE_CHORDS` chords is a
-       circle. Taken when it gives at most :data:`MAX_SEGMENTS` segments (and no more than
-       the dense method).
+       circle. Taken when it gives at most :data:`MAX_SEGMENTS` segments (unless it is a
+       polygon of many lines without a corner: a sparse scan of a smooth loop).
     3. *Dense method*: fewest lines / arcs each within an RMS tolerance ``tol`` (default
-       ``max(DENSE_TOL * size, NOISE_FACTOR * noise)``) of the equally resampled loop.
-    4. A chain of :data:`MAX_SEGMENTS_EXACT` or fewer segments from the vertex method when the
-       dense method fails; else ``None``.
+       :data:`DENSE_TOL` of the size, or for long noisy loops a chi-square bound of the
+       estimated noise) of the loop's points; taken when shorter than the vertex chain.
+    4. Else the vertex chain if it has at most :data:`MAX_SEGMENTS_EXACT` segments; else
+       ``None``.
 
     Parameters
     ----------
@@ -814,8 +822,10 @@ def segment_loop(points2d, closed: bool = True, tol: float | None = None) -> dic
         where each SEG is ``{"type": "line", "start", "end", "tangent"}`` or ``{"type": "arc",
         "start", "end", "center", "radius", "ccw", "tangent"}``, ``seg[i]["end"] ==
         seg[i + 1]["start"]`` exactly (closed chain), ``tangent`` True when segment ``i``
-        runs smoothly (G1) into segment ``i + 1``, and ``fit_error`` the RMS distance of the
-        input points to the chain (mesh units). ``None`` when fewer than 3 distinct points,
+        runs smoothly (G1, within :data:`TANGENT_DEG`) into segment ``i + 1``, and
+        ``fit_error`` the RMS distance of the input points to the chain (mesh units; for a
+        coarse tessellation it includes the chords' sagitta). The chain runs
+        counter-clockwise whatever the input's direction. ``None`` when fewer than 3 distinct points,
         zero area, or no small chain fits.
 
     Raises
@@ -846,14 +856,14 @@ def segment_loop(points2d, closed: bool = True, tol: float | None = None) -> dic
     size = profile_size(resample_closed(v, 256))
     vertex = _segment_vertices(v, tol if tol is not None else VERTEX_TOL * size, size)
     if vertex is not None and vertex.get("type") == "circle":
-        return vertex
+        return _circle(np.asarray(vertex["center2d"]), vertex["radius"], p)
     n_vertex = len(vertex["segments"]) if vertex is not None else math.inf
     if n_vertex <= MAX_SEGMENTS and not _smooth_polygon(vertex):
         return _finish(vertex["segments"], p, TANGENT_DEG[0])
     # a short exact chain is the truth: no noise tolerance (corners would inflate it)
     dense = _segment_dense(v, tol, size, noisy=n_vertex > MAX_SEGMENTS_EXACT)
     if dense is not None and dense.get("type") == "circle":
-        return dense
+        return _circle(np.asarray(dense["center2d"]), dense["radius"], p)
     n_dense = len(dense["segments"]) if dense is not None else math.inf
     if n_vertex <= MAX_SEGMENTS and n_vertex <= n_dense:
         return _finish(vertex["segments"], p, TANGENT_DEG[0])

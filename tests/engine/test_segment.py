@@ -147,6 +147,10 @@ def test_circle_sliced_mid_height_has_points_inside_its_chords():
     prim = segment_loop(p)
     assert prim["type"] == "circle"
     np.testing.assert_allclose(prim["radius"], 5.0, rtol=1e-6)
+    # fit_error is measured on the input points: those inside the chords are off the circle
+    res = np.linalg.norm(p - prim["center2d"], axis=1) - prim["radius"]
+    np.testing.assert_allclose(prim["fit_error"], np.sqrt(np.mean(res ** 2)), rtol=1e-9)
+    assert prim["fit_error"] > 1e-3
 
 
 @pytest.mark.parametrize("split, first, second", [(2.0, 8, 12), (2.0, 5, 16),
@@ -240,6 +244,65 @@ def test_plate_outline_of_lines_and_arcs(chords):
     np.testing.assert_allclose(radii, [10.0, math.hypot(50, 80)], rtol=5e-3)
     # the fillet is tangent on both sides, the top arc meets the sides at corners
     assert sum(s["tangent"] for s in prim["segments"]) == 2
+
+
+def test_float32_slice_points_near_chords_are_dropped():
+    # a small hole far from the mesh origin, sliced from a float32 mesh: chords cut into
+    # pieces whose points sit ~1e-9 off the chord (1e-5 of the hole), turning by 0.01 degree
+    p = circle(r=2e-4, chords=36, centre=(-3.5e-3, -1.955e-2))
+    p = densify_lines(p, per_edge=2, seed=1).astype(np.float32).astype(np.float64)
+    prim = segment_loop(p)
+    assert prim["type"] == "circle"
+    np.testing.assert_allclose(prim["radius"], 2e-4, rtol=1e-4)
+
+
+def test_fine_tessellation_is_still_a_circle():
+    prim = segment_loop(circle(r=3.0, chords=720))
+    assert prim["type"] == "circle"
+    np.testing.assert_allclose(prim["radius"], 3.0, rtol=1e-6)
+
+
+def test_octagonal_plate_with_sixteen_segments_keeps_its_small_fillets():
+    # 8 lines and 8 fillets of 5 chords, the fillets 1 % of the plate: exact, so all kept
+    corners, pts = [], []
+    for k in range(8):
+        a = math.pi / 8 + k * math.pi / 4
+        corners.append(180.0 * np.array([math.cos(a), math.sin(a)]))
+    r = 4.0
+    for k, c in enumerate(corners):
+        a = math.pi / 8 + k * math.pi / 4
+        centre = c - (r / math.cos(math.pi / 8)) * np.array([math.cos(a), math.sin(a)])
+        pts.append(_arc_points(centre, r, a - math.pi / 8, a + math.pi / 8, 5))
+    prim = segment_loop(np.vstack(pts))
+    types = check_chain(prim)
+    assert types.count("arc") == 8 and types.count("line") == 8
+    np.testing.assert_allclose([s["radius"] for s in prim["segments"] if s["type"] == "arc"],
+                               r, rtol=1e-9)
+    assert all(s["tangent"] for s in prim["segments"])
+
+
+def test_many_exact_lines_are_kept():
+    # a plate section with 7 rectangular notches: 32 exact lines, more than a noisy loop may
+    # have, are the truth (no noise tolerance rounding the notches off)
+    pts = [[0.0, 0.0], [80.0, 0.0], [80.0, 10.0]]
+    for k in range(7):
+        x = 75.0 - 10.0 * k
+        pts += [[x, 10.0], [x, 7.0], [x - 4.0, 7.0], [x - 4.0, 10.0]]
+    pts += [[0.0, 10.0]]
+    prim = segment_loop(np.array(pts))
+    assert check_chain(prim) == ["line"] * 32
+    assert prim["fit_error"] < 1e-9
+
+
+@pytest.mark.parametrize("angle", [0.3, 1.1, 2.5])
+def test_rotated_and_moved_shapes(angle):
+    rot = np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
+    p = rounded_rectangle(70.0, 40.0, 9.0, 3) @ rot.T + [1e3, -2e3]
+    prim = segment_loop(p)
+    assert kinds(prim) == ["arc"] * 4 + ["line"] * 4
+    for s in prim["segments"]:
+        if s["type"] == "arc":
+            np.testing.assert_allclose(s["radius"], 9.0, rtol=1e-6)
 
 
 def test_start_point_and_direction_do_not_matter():
