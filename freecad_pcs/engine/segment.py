@@ -70,6 +70,8 @@ MIN_CIRCLE_CHORDS = 8
 CHORD_LENGTH_TOL = 0.15
 #: Arcs of 2 or 3 chords: chord lengths equal within this share.
 SHORT_RUN_LENGTH_TOL = 0.02
+#: Arcs of unequal chords (see _grow_arcs): fewest chords unless tangent at both ends.
+MIN_GROWN_CHORDS = 4
 #: Chords of one arc: turnings equal within this share of the larger one (plus 0.5 degree).
 CHORD_TURN_TOL = 0.15
 #: Vertex method: largest distance of a run's vertices from its circle, share of the size.
@@ -307,6 +309,7 @@ def _segment_vertices(v: np.ndarray, tol: float, size: float) -> dict | None:
             pieces.append(["line", k, 1, None])
             k += 1
     pieces = _merge_arcs(pieces, v, turn, tol, size)
+    pieces = _merge_arcs(_grow_arcs(pieces, v, turn, tol, size), v, turn, tol, size)
     if len(pieces) == 1:
         c, r, _ = pieces[0][3]
         return _circle(c, r, v) if m >= MIN_CIRCLE_CHORDS else None
@@ -359,6 +362,71 @@ def _merge_arcs(pieces: list, v: np.ndarray, turn: np.ndarray, tol: float, size:
             changed = True
             break
     return pieces
+
+
+def _circumcircle(a: np.ndarray, b: np.ndarray, c: np.ndarray):
+    """Centre and radius of the circle through three points (radius inf if collinear)."""
+    ab, ac = b - a, c - a
+    d = 2.0 * float(_cross(ab, ac))
+    if d == 0.0:
+        return a, math.inf
+    sa, sc = float(ab @ ab), float(ac @ ac)
+    off = np.array([ac[1] * sa - ab[1] * sc, ab[0] * sc - ac[0] * sa]) / d
+    return a + off, float(np.linalg.norm(off))
+
+
+def _grow_arcs(pieces: list, v: np.ndarray, turn: np.ndarray, tol: float, size: float):
+    """Arcs of *unequal* chords: runs of single-chord lines whose vertices lie on one circle
+    within ``tol``, turning the same way by at most a chord's turning; at least
+    :data:`MIN_GROWN_CHORDS` chords, or 2-3 chords tangent at both ends (a fillet). A loop
+    simplified by Douglas-Peucker keeps a subset of the exact vertices, so its arcs are such
+    runs."""
+    m = len(v)
+    max_turn = math.radians(MAX_CHORD_TURN_DEG)
+
+    def chord(pc):
+        return pc[0] == "line" and pc[2] == 1
+
+    def tangent_at(c, ccw, k, incoming: bool) -> bool:
+        rho = v[k % m] - c
+        t = np.array([-rho[1], rho[0]]) * (1.0 if ccw else -1.0)
+        e = v[k % m] - v[(k - 1) % m] if incoming else v[(k + 1) % m] - v[k % m]
+        ang = math.atan2(abs(float(_cross(t, e))), float(t @ e))
+        return math.degrees(ang) <= TANGENT_DEG[0]
+
+    out, i, n_p = [], 0, len(pieces)
+    while i < n_p:
+        found = None
+        if chord(pieces[i]):
+            j = i + 1
+            while j < n_p and chord(pieces[j]) and j - i + 1 <= m - 1:
+                k0, n_ch = pieces[i][1], j - i + 1
+                idx = (k0 + np.arange(n_ch + 1)) % m
+                inner = turn[idx[1:-1]]
+                if not (np.all(inner > 0) or np.all(inner < 0)) or np.abs(inner).max() > max_turn:
+                    break
+                pts = v[idx]
+                c, r = _circumcircle(pts[0], pts[len(pts) // 2], pts[-1])
+                if not (r < MAX_ARC_RADIUS * size) or np.abs(
+                        np.linalg.norm(pts - c, axis=1) - r).max() > tol:
+                    break  # (a quick exact test first: scans stop here at once)
+                if len(pts) > 3:
+                    c, r, _ = fit_circle_2d(pts)
+                    if not (np.isfinite(r) and r < MAX_ARC_RADIUS * size) or np.abs(
+                            np.linalg.norm(pts - c, axis=1) - r).max() > tol:
+                        break
+                ccw = bool(inner[0] > 0)
+                if n_ch >= MIN_GROWN_CHORDS or (tangent_at(c, ccw, idx[0], True)
+                                                and tangent_at(c, ccw, idx[-1], False)):
+                    found = (j, ["arc", k0, n_ch, (c, r, ccw)])
+                j += 1
+        if found is not None:
+            out.append(found[1])
+            i = found[0] + 1
+        else:
+            out.append(pieces[i])
+            i += 1
+    return out
 
 
 # --------------------------------------------------------------------------------------------

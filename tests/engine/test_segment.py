@@ -173,6 +173,20 @@ def test_fillet_of_two_tessellated_edges_is_one_arc():
     np.testing.assert_allclose(prim["segments"][2]["radius"], 10.0, rtol=1e-9)
 
 
+@pytest.mark.parametrize("drop", [(2, 5), (1, 3, 6), (4,)])
+def test_fillets_of_unequal_chords(drop):
+    # a loop simplified by Douglas-Peucker keeps a subset of the exact vertices: the fillets'
+    # chords are no longer equal, their vertices still on the circle
+    p = rounded_rectangle(60.0, 40.0, 5.0, 8)  # 9 vertices per fillet
+    keep = [i for i in range(len(p)) if i % 9 not in drop]
+    prim = segment_loop(p[keep])
+    types = check_chain(prim)
+    assert types.count("arc") == 4 and types.count("line") == 4
+    np.testing.assert_allclose([s["radius"] for s in prim["segments"] if s["type"] == "arc"],
+                               5.0, rtol=1e-9)
+    assert all(s["tangent"] for s in prim["segments"])
+
+
 def test_hexagon_is_six_equal_lines():
     prim = segment_loop(hexagon(10.0))
     assert check_chain(prim) == ["line"] * 6
