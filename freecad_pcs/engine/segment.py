@@ -447,8 +447,8 @@ def _piece_costs(sums: np.ndarray, max_radius: float):
 
     Parameters
     ----------
-    sums : (..., 10) float
-        Moment sums of each piece (see :func:`_prefix`).
+    sums : (10, ...) float
+        Moment sums of each piece (see :func:`_prefix`), moment first.
     max_radius : float
 
     Returns
@@ -456,7 +456,7 @@ def _piece_costs(sums: np.ndarray, max_radius: float):
     line_rms, arc_rms : (...) float
         ``inf`` where the fit is degenerate or the radius exceeds ``max_radius``.
     """
-    n, sx, sy, sxx, sxy, syy, szx, szy, sz, szz = np.moveaxis(sums, -1, 0)
+    n, sx, sy, sxx, sxy, syy, szx, szy, sz, szz = sums
     with np.errstate(divide="ignore", invalid="ignore"):
         mx, my = sx / n, sy / n
         cxx, cxy, cyy = sxx / n - mx * mx, sxy / n - mx * my, syy / n - my * my
@@ -469,13 +469,12 @@ def _piece_costs(sums: np.ndarray, max_radius: float):
         det = sxx * c00 + sxy * c01 + sx * c02
         ok = np.abs(det) > 1e-14 * np.maximum(n, 1.0) ** 3
         inv = 1.0 / np.where(ok, det, 1.0)
-        sol = np.stack([(c00 * szx + c01 * szy + c02 * sz) * inv,
-                        (c01 * szx + c11 * szy + c12 * sz) * inv,
-                        (c02 * szx + c12 * szy + c22 * sz) * inv], -1)
-        rhs = np.stack([szx, szy, sz], -1)
-        sse = np.maximum(szz - (sol * rhs).sum(-1), 0.0)
-        a, b = 0.5 * sol[..., 0], 0.5 * sol[..., 1]
-        r2 = sol[..., 2] + a * a + b * b
+        s0 = (c00 * szx + c01 * szy + c02 * sz) * inv
+        s1 = (c01 * szx + c11 * szy + c12 * sz) * inv
+        s2 = (c02 * szx + c12 * szy + c22 * sz) * inv
+        sse = np.maximum(szz - (s0 * szx + s1 * szy + s2 * sz), 0.0)
+        a, b = 0.5 * s0, 0.5 * s1
+        r2 = s2 + a * a + b * b
         r = np.sqrt(np.maximum(r2, 0.0))
         arc_rms = np.sqrt(sse / n) / (2 * r)
     arc_rms = np.where(ok & (r2 > 0) & (r < max_radius) & np.isfinite(arc_rms), arc_rms, np.inf)
@@ -494,9 +493,10 @@ def _cost_table(pre: np.ndarray, n: int, tol: float, max_radius: float, sigma: f
     sse : (n, n + 1) float
         ``count * rms^2`` of the chosen fit (0 where not valid).
     """
-    a = np.arange(n)[:, None]
     k = np.arange(n + 1)[None, :]
-    sums = pre[a + k + 1] - pre[a]  # (n, n + 1, 10)
+    pre_t = np.ascontiguousarray(pre.T)  # (10, 2n + 2)
+    ends = np.lib.stride_tricks.sliding_window_view(pre_t[:, 1:], n + 1, axis=1)[:, :n]
+    sums = ends - pre_t[:, :n, None]  # (10, n, n + 1): moments of points a .. a + k
     line_rms, arc_rms = _piece_costs(sums, max_radius)
     tol = np.maximum(tol, _chi_tol(sigma, k + 1))
     is_line = line_rms <= tol
