@@ -893,8 +893,8 @@ def segment_loop(points2d, closed: bool = True, tol: float | None = None) -> dic
         runs smoothly (G1, within :data:`TANGENT_DEG`) into segment ``i + 1``, and
         ``fit_error`` the RMS distance of the input points to the chain (mesh units; for a
         coarse tessellation it includes the chords' sagitta). The chain runs
-        counter-clockwise whatever the input's direction. ``None`` when fewer than 3 distinct points,
-        zero area, or no small chain fits.
+        counter-clockwise whatever the input's direction. ``None`` when fewer than 3 distinct
+        points, zero area, or no small chain fits.
 
     Raises
     ------
