@@ -78,6 +78,8 @@ CHORD_TURN_TOL = 0.15
 VERTEX_TOL = 1e-4
 #: Dense method: RMS tolerance of a piece, share of the size (floor of the noise tolerance).
 DENSE_TOL = 1e-3
+#: Dense method: a loop noisier than this share of its size gets no noise tolerance.
+MAX_NOISE = 0.05
 #: Dense method: share of the largest chord distances (corners) left out of the noise estimate.
 NOISE_TRIM = 0.1
 #: E[x^2 | |x| < z] / sigma^2 for a normal x and z its two-sided (1 - NOISE_TRIM) quantile.
@@ -657,6 +659,8 @@ def _segment_dense(p: np.ndarray, tol: float | None, size: float, noisy: bool = 
         return _dense_pieces(p, q, tol, size)
     floor = DENSE_TOL * size
     sigma = normal_noise(q) if noisy else 0.0
+    if sigma > MAX_NOISE * size:
+        noisy, sigma = False, 0.0  # a scribble, not a noisy curve: no tolerance that large
     if not _chi_tol(sigma, len(q)) > 2 * floor:  # noise well below the floor (or not asked)
         got = _dense_pieces(p, q, floor, size)
         if not noisy or got is not None and (got.get("type") == "circle"

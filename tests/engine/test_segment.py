@@ -419,6 +419,14 @@ def test_degenerate_loops_give_none(pts):
     assert segment_loop(pts) is None
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_random_scribble_is_not_a_circle(seed):
+    # 200 random points joined in order: its "noise" is its size, no tolerance may swallow it
+    p = np.random.default_rng(seed).normal(size=(200, 2))
+    prim = segment_loop(p)
+    assert prim is None or prim["type"] == "polygon"
+
+
 def test_open_curve_gives_none():
     assert segment_loop(hexagon(), closed=False) is None
 
