@@ -56,7 +56,7 @@ MAX_SEGMENTS = 24
 #: A chain from exact vertices may have up to this many segments when no shorter chain fits.
 MAX_SEGMENTS_EXACT = 40
 #: Points closer than this share of the size are one point.
-DUPLICATE_TOL = 1e-9
+DUPLICATE_TOL = 1e-6
 #: A vertex closer than this share of the size to the chord of its neighbours is dropped.
 COLLINEAR_TOL = 1e-6
 #: A vertex turning by less than this (degrees) is dropped too: float32 meshes far from their

@@ -195,6 +195,15 @@ def test_hexagon_is_six_equal_lines():
     assert not any(s["tangent"] for s in prim["segments"])
 
 
+def test_slice_point_next_to_a_corner_is_no_segment():
+    # a slice passing 1e-8 from a mesh vertex gives two points that close at the corner
+    p = rectangle(40.0, 25.0)
+    p = np.insert(p, 2, p[2] + [-3e-7, 2e-7], axis=0)
+    prim = segment_loop(p)
+    assert check_chain(prim) == ["line"] * 4
+    assert prim["name"] == "rectangle"
+
+
 def test_rectangle_is_named_with_its_size():
     prim = segment_loop(densify_lines(rectangle(40.0, 25.0)))
     assert check_chain(prim) == ["line"] * 4
