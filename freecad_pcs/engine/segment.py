@@ -62,6 +62,9 @@ COLLINEAR_TOL = 1e-6
 #: A vertex turning by less than this (degrees) is dropped too: float32 meshes far from their
 #: origin put slice points a few 1e-9 off a chord, more than COLLINEAR_TOL of a small hole.
 COLLINEAR_DEG = 0.1
+#: A polygon of lines turning by at most this on average (degrees) may be a sparse scan of a
+#: smooth loop (a chamfered rectangle's 45 degree corners are not).
+SMOOTH_MEAN_DEG = 30.0
 #: Largest turning (degrees) between two chords of one arc (8 chords make a circle).
 MAX_CHORD_TURN_DEG = 46.0
 #: Fewest chords of a full circle; a closed run of fewer equal chords is a regular polygon.
@@ -100,7 +103,7 @@ MIN_PIECE_POINTS = 5
 LINE_TRIM = 10
 #: Dense method: an arc between two lines meeting it within this angle (degrees) is refitted
 #: as a fillet tangent to both, kept when its RMS is within FILLET_RMS times the tolerance.
-FILLET_DEG = 45.0
+FILLET_DEG = 90.0
 FILLET_RMS = 1.3
 #: Dense method: rounds of reassigning points to their nearest segment and refitting.
 REFINE_ROUNDS = 3
@@ -815,8 +818,19 @@ def _fillet(a, b, pts: np.ndarray, r0: float):
         r = 0.5 * abs(off)
         mid = a[1] + 0.5 * off * nrm
         c0, _, _ = fit_circle_2d(pts)
-        c = mid + float((c0 - mid) @ d1) * d1
-        return c, r
+        t = float((c0 - mid) @ d1)
+        for _ in range(20):  # Gauss-Newton on the centre's place t along the mid-line
+            dv = pts - (mid + t * d1)
+            dist = np.maximum(np.linalg.norm(dv, axis=1), 1e-300)
+            jac = -(dv @ d1) / dist
+            den = float(jac @ jac)
+            if not den > 0:
+                break
+            step = -float(jac @ (dist - r)) / den
+            t += step
+            if abs(step) < 1e-12 * max(r, 1e-300):
+                break
+        return mid + t * d1, r
     det = float(_cross(d1, d2))
     if abs(det) < 1e-9:
         return None
@@ -851,7 +865,8 @@ def _smooth_polygon(vertex: dict | None) -> bool:
     if len(segs) < MIN_CIRCLE_CHORDS or any(s["type"] != "line" for s in segs):
         return False
     m = len(segs)
-    return all(_join_angle(segs[i], segs[(i + 1) % m]) <= MAX_CHORD_TURN_DEG for i in range(m))
+    angles = [_join_angle(segs[i], segs[(i + 1) % m]) for i in range(m)]
+    return max(angles) <= MAX_CHORD_TURN_DEG and float(np.mean(angles)) <= SMOOTH_MEAN_DEG
 
 
 # --------------------------------------------------------------------------------------------
