@@ -95,6 +95,9 @@ DENSE_POINTS = (120, 400)
 #: Dense method: a circle within this RMS (and max) share of its radius, whatever the tolerance.
 CIRCLE_RMS_TOL = 0.01
 CIRCLE_MAX_TOL = 0.025
+#: Dense method: score of one piece, in noise variances of squared error (BIC-like: about
+#: 4 parameters times log of 400 points; 8 over-cuts scans, 18-50 give the same figures).
+PIECE_PENALTY = 25.0
 #: Dense method: dynamic programmes from this many start points (the best is kept).
 DP_STARTS = 3
 #: Dense method: fewest points of one piece.
@@ -511,40 +514,40 @@ def _cost_table(pre: np.ndarray, n: int, tol: float, max_radius: float, sigma: f
     return is_line, valid, sse
 
 
-def _dp_cuts(table, n: int, start: int):
-    """Fewest pieces (then least error) covering the loop from ``start`` round to ``start``.
+def _dp_cuts(table, n: int, start: int, unit2: float):
+    """Pieces covering the loop from ``start`` round to ``start`` with the least
+    ``PIECE_PENALTY * count + squared error / unit2`` (a BIC-like score: a cut must pay for
+    itself by a clear drop of the error, in units of the noise variance ``unit2``).
 
     Returns
     -------
     list of (i, j, kind) or None
         Pieces as point indices ``i < j`` of the loop unrolled from ``start`` (``i, j`` in
         ``0..n``; points ``i..j`` inclusive), ``kind`` ``"line"`` or ``"arc"``.
-    score : (count, squared error) or inf
+    score : float (inf when nothing fits)
     """
     is_line, valid, sse = table
-    count = np.full(n + 1, np.inf)
-    err = np.full(n + 1, np.inf)
+    score = np.full(n + 1, np.inf)
     prev = np.full(n + 1, -1)
-    count[0], err[0] = 0.0, 0.0
+    score[0] = 0.0
     for j in range(1, n + 1):
         i = np.arange(j)
         a, k = (start + i) % n, j - i
-        ok = valid[a, k] & np.isfinite(count[:j])
+        ok = valid[a, k] & np.isfinite(score[:j])
         if not ok.any():
             continue
         cand = np.flatnonzero(ok)
-        c = count[cand] + 1
-        e = err[cand] + sse[a[cand], k[cand]]
-        best = int(np.lexsort((e, c))[0])
-        count[j], err[j], prev[j] = c[best], e[best], cand[best]
-    if not np.isfinite(count[n]):
+        total = score[cand] + PIECE_PENALTY + sse[a[cand], k[cand]] / unit2
+        best = int(np.argmin(total))
+        score[j], prev[j] = total[best], cand[best]
+    if not np.isfinite(score[n]):
         return None, math.inf
     pieces, j = [], n
     while j > 0:
         i = int(prev[j])
         pieces.append((i, j, "line" if is_line[(start + i) % n, j - i] else "arc"))
         j = i
-    return pieces[::-1], (count[n], err[n])
+    return pieces[::-1], float(score[n])
 
 
 def _turning(q: np.ndarray, w: int) -> np.ndarray:
@@ -697,6 +700,7 @@ def _dense_pieces(p: np.ndarray, q: np.ndarray, rms_tol: float, size: float,
     qn = (q - mu) / size
     pre = _prefix(np.vstack([qn, qn, qn[:1]]))
     table = _cost_table(pre, n, rms_tol / size, MAX_ARC_RADIUS, sigma / size)
+    unit2 = max(sigma, rms_tol) ** 2 / size ** 2
     w = max(2, n // 50)
     starts = [int(np.argmax(_turning(q, w)))]
     best = None
@@ -706,7 +710,7 @@ def _dense_pieces(p: np.ndarray, q: np.ndarray, rms_tol: float, size: float,
         if start in tried:
             continue
         tried.add(start)
-        pieces, score = _dp_cuts(table, n, start)
+        pieces, score = _dp_cuts(table, n, start, unit2)
         if pieces is None:
             continue
         if len(pieces) > 2:
@@ -718,7 +722,7 @@ def _dense_pieces(p: np.ndarray, q: np.ndarray, rms_tol: float, size: float,
                 # unrolled from the new start a (old index i0): old x -> x - i0 + n
                 start, pieces = a, [(0, k, kind)] + [(i - i0 + n, j - i0 + n, kd)
                                                     for i, j, kd in pieces[1:-1]]
-                score = (score[0] - 1, score[1])
+                score -= PIECE_PENALTY  # (error of the joined piece: within its tolerance)
         if best is None or score < best[1]:
             best = ((start, pieces), score)
         # again from cuts of this solution: true joins, so no primitive is cut in two

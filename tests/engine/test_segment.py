@@ -349,8 +349,13 @@ def _scaled_equal(a, b, k):
         np.testing.assert_allclose(b["center2d"], np.multiply(k, a["center2d"]), rtol=1e-6,
                                    atol=1e-9 * k)
         return
-    assert [s["type"] for s in a["segments"]] == [s["type"] for s in b["segments"]]
-    for sa, sb in zip(a["segments"], b["segments"]):
+    # a closed chain has no first segment: start b where a starts (scaled)
+    segs_b = b["segments"]
+    j = int(np.argmin([np.linalg.norm(np.subtract(s["start"], np.multiply(k, a["segments"][0][
+        "start"]))) for s in segs_b]))
+    segs_b = segs_b[j:] + segs_b[:j]
+    assert [s["type"] for s in a["segments"]] == [s["type"] for s in segs_b]
+    for sa, sb in zip(a["segments"], segs_b):
         assert sa["tangent"] == sb["tangent"]
         np.testing.assert_allclose(sb["start"], np.multiply(k, sa["start"]), rtol=1e-6,
                                    atol=1e-6 * k)
