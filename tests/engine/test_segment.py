@@ -406,6 +406,17 @@ def test_noisy_shapes_keep_their_segments(name, make, want, seed):
     np.testing.assert_allclose(extent(prim), np.ptp(exact, axis=0), rtol=0.01)
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2, 4, 5, 6])
+def test_noisy_short_line_between_fillets_is_kept(seed):
+    # 25 x 60 with r = 7.5: the short sides' straight part is 10 long, which two larger arcs
+    # cover within the noise; fewest pieces would take them, the score pays for the better fit
+    prim = segment_loop(noisy(rounded_rectangle(25.0, 60.0, 7.5, 64), seed=seed))
+    types = check_chain(prim)
+    assert types.count("arc") == 4 and types.count("line") == 4
+    np.testing.assert_allclose([s["radius"] for s in prim["segments"] if s["type"] == "arc"],
+                               7.5, rtol=0.1)
+
+
 def test_noisy_rounded_rectangle_dimensions():
     prim = segment_loop(noisy(rounded_rectangle(80.0, 50.0, 12.0, 32), seed=7))
     radii = [s["radius"] for s in prim["segments"] if s["type"] == "arc"]
