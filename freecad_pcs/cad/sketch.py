@@ -496,24 +496,33 @@ def _draw(sk, plan: _Plan, size: float, constrain: bool, complete: bool = False)
 
 
 def _completion(plan: _Plan, offset: int, size: float) -> list:
-    """Candidate constraints that fix what the plan leaves free: line lengths, then points.
+    """Candidate constraints that fix what the plan leaves free: the junction points.
 
-    Vertex coordinates are unnamed ``DistanceX``/``DistanceY`` from the sketch origin (or
-    ``PointOnObject`` on an axis); the solver check in :func:`_try` keeps only those that are
-    neither redundant nor conflicting.
+    Each junction once (the end of a segment is the start of the next, already coincident),
+    then arc centres: unnamed ``DistanceX``/``DistanceY`` from the sketch origin (or
+    ``PointOnObject`` on an axis). A coordinate that a horizontal / vertical line's other end
+    already fixes is left out, so few candidates are redundant (the solver check in
+    :func:`_try_many` drops those, a few solves per loop); line lengths follow from the points.
     """
     out = []
+    hv = {d[2]: d[1] for d in plan.dims if d[1] in ("Horizontal", "Vertical")}
+    n = len(plan.points)
     for k, g in enumerate(plan.geometry):
-        if isinstance(g, Part.LineSegment):
-            out.append((None, "Distance", offset + k, float(g.length())))
-    for k, g in enumerate(plan.geometry):
-        if k >= len(plan.points):
+        if k >= n:
             break
-        start, end = plan.points[k]
-        pos0, pos1 = plan.ends[k]
-        for pos, point in ((pos0, start), (pos1, end)):
-            if pos in (1, 2):
-                out += _fixed_point_constraints(offset + k, pos, point, size)
+        start, _ = plan.points[k]
+        pos0, _ = plan.ends[k]
+        if pos0 in (1, 2):
+            cons = _fixed_point_constraints(offset + k, pos0, start, size)
+            prev = (k - 1) % n  # the segment ending at this point
+            kind = hv.get(prev + offset)
+            if kind == "Horizontal":  # its y follows from the previous junction's y
+                cons = [c for c in cons if c[1] not in ("DistanceY",) and not (
+                    c[1] == "PointOnObject" and c[-1] == -1)]
+            elif kind == "Vertical":
+                cons = [c for c in cons if c[1] not in ("DistanceX",) and not (
+                    c[1] == "PointOnObject" and c[-1] == -2)]
+            out += cons
         if isinstance(g, Part.ArcOfCircle):
             c = g.Center
             out += _fixed_point_constraints(offset + k, 3, (c.x, c.y), size)

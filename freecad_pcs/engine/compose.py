@@ -244,6 +244,9 @@ class Candidate:
     idx: np.ndarray  # grid points inside
     source: str = ""
     axis_point: np.ndarray | None = None
+    # a cut that opens into air at its top (t1) only: the sketch goes on that face, into it
+    opens_top: bool = False
+    face_t: float | None = None
 
 
 def _nesting(loops2d) -> list[int]:
@@ -454,11 +457,17 @@ class _Direction:
                 else:
                     continue
                 ta, tb = layers[lo][0], layers[hi][1]
+                opens_top, face_t = False, None
                 if what == "hole":
-                    # run out through the faces where the hole opens into air (clean cuts)
+                    # run out through the faces where the hole opens into air (clean cuts);
+                    # a pocket open at its top only is sketched on that face, as a designer
+                    # does (Pocket of its depth), see _designer_form
                     pad = 0.01 * (self.tmax - self.tmin)
-                    ta = ta - pad if is_air(lo - 1) else ta
-                    tb = tb + pad if is_air(hi + 1) else tb
+                    air_lo, air_hi = is_air(lo - 1), is_air(hi + 1)
+                    if air_hi and not air_lo:
+                        opens_top, face_t = True, tb
+                    ta = ta - pad if air_lo else ta
+                    tb = tb + pad if air_hi else tb
                 c = q.mean(axis=0)
                 key = (what, round(ta / (1e-6 + self.tmax - self.tmin), 3),
                        round(tb / (1e-6 + self.tmax - self.tmin), 3), int(area),
@@ -467,7 +476,8 @@ class _Direction:
                     continue
                 seen.add(key)
                 out.append(Candidate("extrude", role, what, self.index, ta, tb, [q], fill,
-                                     self.inside(ta, tb, fill), src))
+                                     self.inside(ta, tb, fill), src, opens_top=opens_top,
+                                     face_t=face_t))
         return out + self._patterns(out)
 
     def _patterns(self, cands) -> list[Candidate]:
@@ -495,7 +505,8 @@ class _Direction:
             loops = [c.loops2d[0] for c in members]
             out.append(Candidate("extrude", first.role, first.what + "s", self.index, first.t0,
                                  first.t1, loops, ras, self.inside(first.t0, first.t1, ras),
-                                 first.source + f", {len(members)} equal"))
+                                 first.source + f", {len(members)} equal",
+                                 opens_top=first.opens_top, face_t=first.face_t))
         return out
 
     def revolve_candidate(self, params: ComposeParams) -> Candidate | None:
@@ -783,6 +794,7 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
 def _designer_form(seq, cands, dirs, body, params) -> list[dict]:
     """FEATURE dicts in build order; through-holes into the base sketch, equal pockets joined."""
     from freecad_pcs.engine.profiles import fit_primitive
+    from freecad_pcs.engine.segment import segment_loop
 
     items = []
     for ci, role, gain in seq:
@@ -834,13 +846,26 @@ def _designer_form(seq, cands, dirs, body, params) -> list[dict]:
             qs = simplify_loop(q, 2e-4 * size)
             prim = None
             try:
-                prim = fit_primitive(qs, closed=True)
+                # lines, arcs and circles from the raw slice loop (its exact CAD vertices)
+                prim = segment_loop(q)
             except (ValueError, np.linalg.LinAlgError, FloatingPointError):
                 prim = None
+            if prim is None:
+                try:
+                    prim = fit_primitive(qs, closed=True)
+                except (ValueError, np.linalg.LinAlgError, FloatingPointError):
+                    prim = None
             loops.append({"points2d": qs.tolist(), "primitive": prim})
         if c.kind == "extrude":
             origin = c.t0 * D.d
             plane = {"origin": origin.tolist(), "normal": D.d.tolist(), "xdir": D.e1.tolist()}
+            length = float(c.t1 - c.t0)
+            if it["role"] == "cut" and c.opens_top and c.face_t is not None:
+                # on the face it opens from, cutting into the part: v flips with the normal
+                plane = {"origin": (c.face_t * D.d).tolist(), "normal": (-D.d).tolist(),
+                         "xdir": D.e1.tolist()}
+                length = float(c.face_t - c.t0)
+                loops = _flip_v(loops)
             if it["role"] == "add":
                 name = "Pad base" if k == 0 else f"Pad {_shape_word(loops, 'add')}"
                 n_pad += 1
@@ -848,7 +873,7 @@ def _designer_form(seq, cands, dirs, body, params) -> list[dict]:
                 name = f"Pocket {_shape_word(loops)}"
                 n_pocket += 1
             feat = {"name": name, "type": "extrude", "role": it["role"], "plane": plane,
-                    "loops": loops, "length": float(c.t1 - c.t0)}
+                    "loops": loops, "length": length}
         else:
             plane = {"origin": c.axis_point.tolist(), "normal": (-D.e2).tolist(), "xdir": D.e1.tolist()}
             name = ("Revolution body" if k == 0 else "Revolution") if it["role"] == "add" \
@@ -868,6 +893,38 @@ def _designer_form(seq, cands, dirs, body, params) -> list[dict]:
             seen[ft["name"]] = seen.get(ft["name"], 0) + 1
             ft["name"] = f"{ft['name']} {seen[ft['name']]}"
     return feats
+
+
+def _flip_v(loops: list[dict]) -> list[dict]:
+    """LOOPs mirrored v -> -v (the sketch frame of the opposite normal, same xdir)."""
+    def fp(p):
+        return [float(p[0]), -float(p[1])]
+
+    out = []
+    for lp in loops:
+        prim = lp.get("primitive")
+        if prim is not None:
+            prim = dict(prim)
+            if prim.get("type") == "circle":
+                prim["center2d"] = fp(prim["center2d"])
+            elif prim.get("type") == "polygon":
+                segs = []
+                for sg in prim.get("segments", []):
+                    sg = dict(sg)
+                    sg["start"], sg["end"] = fp(sg["start"]), fp(sg["end"])
+                    if "center" in sg:
+                        sg["center"] = fp(sg["center"])
+                    if "ccw" in sg:
+                        sg["ccw"] = not sg["ccw"]
+                    segs.append(sg)
+                prim["segments"] = segs
+                for key in ("center2d",):
+                    if key in prim:
+                        prim[key] = fp(prim[key])
+                if "angle" in prim and isinstance(prim["angle"], (int, float)):
+                    prim["angle"] = -prim["angle"]
+        out.append({"points2d": [fp(p) for p in lp["points2d"]], "primitive": prim})
+    return out
 
 
 def _axis_aligned(v) -> bool:
