@@ -94,6 +94,15 @@ class SlicingIndex:
         self.cell_reach += 1e-9 * model.bbox_diagonal
         # scratch array mapping a mesh edge to a local node (reused by every slice)
         self._edge_slot = np.zeros(len(model.edges), dtype=np.int64)
+        self._mean_edge = float(model.mean_edge_length)
+        self._grid = None
+        self._link_scratch = None
+
+    def batch_grid(self) -> "_BatchGrid":
+        """The two-level grid :func:`slice_batch` uses (built on first use)."""
+        if self._grid is None:
+            self._grid = _BatchGrid(self.vertices, self.faces, self._mean_edge)
+        return self._grid
 
     def slice(self, p: np.ndarray, n: np.ndarray):
         """The chain through ``p`` of the plane (p, n): see :func:`slice_chain`."""
@@ -110,6 +119,54 @@ class SlicingIndex:
         total = int(counts.sum())
         offs = np.repeat(starts - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
         return self.cell_faces[offs + np.arange(total)]
+
+
+class _BatchGrid:
+    """Faces in fine cells (about one edge wide) grouped in coarse cells (``group`` fine cells
+    wide), each with the bounding box of its faces; face data stored in cell order.
+
+    A plane keeps a coarse cell when it crosses its box, then the fine cells of that coarse
+    cell whose boxes it crosses, then their faces: a few faces per crossed face, without testing
+    every cell of the mesh at fine resolution.
+    """
+
+    def __init__(self, v, f, mean_edge, fine_edges: float = 1.0, group: int = 4):
+        size = max(fine_edges * mean_edge, 1e-12)
+        tri = v[f]  # (m, 3, 3)
+        cent = tri.mean(axis=1)
+        lo = v.min(axis=0) - 1e-9
+        key = np.floor((cent - lo) / size).astype(np.int64)
+        ck = key // group
+        cdims = ck.max(axis=0) + 1
+        fdims = key.max(axis=0) + 1
+        cflat = (ck[:, 0] * cdims[1] + ck[:, 1]) * cdims[2] + ck[:, 2]
+        fflat = (key[:, 0] * fdims[1] + key[:, 1]) * fdims[2] + key[:, 2]
+        order = np.lexsort((np.arange(len(f)), fflat, cflat))  # coarse, fine, face id
+        self.face = order  # slot -> face id
+        cs, fs = cflat[order], fflat[order]
+        newf = np.ones(len(order), dtype=bool)
+        newf[1:] = (fs[1:] != fs[:-1]) | (cs[1:] != cs[:-1])
+        fstart = np.flatnonzero(newf)
+        self.fine_ptr = np.append(fstart, len(order))  # fine cell -> face slots
+        fc = cs[fstart]  # coarse id of each fine cell
+        newc = np.ones(len(fstart), dtype=bool)
+        newc[1:] = fc[1:] != fc[:-1]
+        cstart = np.flatnonzero(newc)
+        self.coarse_ptr = np.append(cstart, len(fstart))  # coarse cell -> fine cells
+        tlo = tri[order].min(axis=1)
+        thi = tri[order].max(axis=1)
+        flo = np.minimum.reduceat(tlo, fstart, axis=0)
+        fhi = np.maximum.reduceat(thi, fstart, axis=0)
+        pad = 1e-9 * max(float(np.linalg.norm(v.max(axis=0) - v.min(axis=0))), 1e-300)
+        self.fine_c = 0.5 * (flo + fhi)
+        self.fine_h = 0.5 * (fhi - flo) + pad
+        clo = np.minimum.reduceat(flo, cstart, axis=0)
+        chi = np.maximum.reduceat(fhi, cstart, axis=0)
+        self.coarse_c = 0.5 * (clo + chi)
+        self.coarse_h = 0.5 * (chi - clo) + pad
+        self.fv = f[order]  # (m, 3) vertex ids in slot order
+        self.xyz = np.ascontiguousarray(tri[order].reshape(len(f), 9))
+        self.centroid = cent[order]
 
 
 # lookup for crossing patterns c01 + 2*c12 + 4*c20 -> the two crossed face-edge slots
@@ -142,10 +199,11 @@ def slice_chain(index: SlicingIndex, p: np.ndarray, n: np.ndarray):
     faces = index.candidate_faces(p, n)
     if len(faces) == 0:
         return None
-    pn = float(p @ n)
     # signed distances of all vertices at once (one matrix-vector product), then gathered per
-    # candidate face: cheaper than filtering by centroid first and gathering 3x3 coordinates
-    dv = index.vertices @ n - pn
+    # candidate face: cheaper than filtering by centroid first and gathering 3x3 coordinates.
+    # Measured from p, so the seed vertex (on every one of its planes) is at exactly 0 and
+    # always on the positive side, whatever the rounding of n
+    dv = (index.vertices - p) @ n
     fv = index.faces[faces]
     d = dv[fv]  # (m,3)
     sg = d >= 0.0
@@ -490,7 +548,8 @@ def compute_section(index: SlicingIndex, model: MeshModel, seed: int,
 
 
 def compute_sections(model: MeshModel, seeds, params: SectionParams | None = None,
-                     progress=None, cancel=None, index=None) -> list[Section]:
+                     progress=None, cancel=None, index=None, batched: bool = True
+                     ) -> list[Section]:
     """PCS for every seed (Algorithm 1). Seeds that give no section are skipped.
 
     Parameters
@@ -499,6 +558,10 @@ def compute_sections(model: MeshModel, seeds, params: SectionParams | None = Non
     cancel : callable() -> bool, optional; checked every few seeds, raises ``Cancelled``.
     index : object with ``slice(p, n)``, optional; default a :class:`SlicingIndex` (the
         benchmark passes a whole-mesh trimesh slicer here to compare against).
+    batched : bool
+        With a :class:`SlicingIndex`, iterate all seeds' planes in lock step
+        (:func:`iterate_planes`, the default); False runs :func:`compute_section` seed by seed
+        (the same sections, at a few hundred numpy calls per slice).
     """
     from freecad_pcs.engine.types import Cancelled
 
@@ -508,6 +571,11 @@ def compute_sections(model: MeshModel, seeds, params: SectionParams | None = Non
         index = SlicingIndex(model, params.cell_edges)
     out: list[Section] = []
     t0 = time.perf_counter()
+    if isinstance(index, SlicingIndex) and batched:
+        out = _sections_batched(index, model, seeds, params, progress, cancel)
+        log.info("%d sections from %d seeds in %.2f s", len(out), len(seeds),
+                 time.perf_counter() - t0)
+        return out
     for k, s in enumerate(seeds.tolist()):
         if cancel is not None and k % 16 == 0 and cancel():
             raise Cancelled("cancelled during sections")
@@ -518,4 +586,658 @@ def compute_sections(model: MeshModel, seeds, params: SectionParams | None = Non
             progress(k + 1, len(seeds))
     log.info("%d sections from %d seeds in %.2f s", len(out), len(seeds),
              time.perf_counter() - t0)
+    return out
+
+
+# ----------------------------------------------------------------------------- batched iteration
+#
+# The per-plane functions above cost a few hundred numpy calls per slice, whatever the size of
+# the section: on a 20k-face part that overhead, not the geometry, is the whole cost. The
+# functions below run the same iteration for many planes at once, one numpy pass per step over
+# all of them (slice, chain walk, cut, Gauss-map fit), so the per-call overhead is paid once per
+# round instead of once per plane. They compute what the per-plane functions compute.
+
+
+def _seg_first(flag: np.ndarray, key: np.ndarray, ptr: np.ndarray, big: int) -> np.ndarray:
+    """Per segment (``ptr``): the smallest ``key`` where ``flag``, else ``big``. (B,) int."""
+    return np.minimum.reduceat(np.where(flag, key, big), ptr[:-1])
+
+
+def _walk(nxt: np.ndarray, start: np.ndarray, limit: np.ndarray):
+    """Follow ``nxt`` from every ``start`` at once (the vectorised :func:`_follow`).
+
+    Returns
+    -------
+    plane, node, step : (t,) int
+        The nodes visited after each start, with their plane (position in ``start``) and step.
+    back : (B,) bool
+        The walk came back to its start.
+    count : (B,) int
+        Nodes visited.
+    """
+    b = len(start)
+    act = np.arange(b)
+    st = start
+    lim = limit
+    cur = nxt[start]
+    count = np.zeros(b, dtype=np.int64)
+    back = np.zeros(b, dtype=bool)
+    planes, nodes = [], []
+    step = 0
+    while b:
+        stop = (cur < 0) | (cur == st) | (lim <= step)
+        if stop.any():
+            ia = act[stop]
+            back[ia] = cur[stop] == st[stop]
+            count[ia] = step
+            keep = ~stop
+            act, cur, st, lim = act[keep], cur[keep], st[keep], lim[keep]
+            if not len(act):
+                break
+        planes.append(act)
+        nodes.append(cur)
+        cur = nxt[cur]
+        step += 1
+    if planes:
+        lens = np.fromiter((len(x) for x in planes), dtype=np.int64, count=len(planes))
+        return (np.concatenate(planes), np.concatenate(nodes),
+                np.repeat(np.arange(len(planes)), lens), back, count)
+    z = np.zeros(0, dtype=np.int64)
+    return z, z, z, back, count
+
+
+def slice_batch(index: SlicingIndex, P: np.ndarray, N: np.ndarray, chunk_cells: int = 4_000_000):
+    """:func:`slice_chain` for many planes at once.
+
+    Parameters
+    ----------
+    P, N : (B, 3) float
+        A point and a unit normal per plane.
+
+    Returns
+    -------
+    pts, nrm : (T, 3) float
+        The chains one after the other, each ordered as :func:`slice_chain` orders it.
+    ptr : (B + 1,) int
+        Chain ``b`` is ``pts[ptr[b]:ptr[b + 1]]`` (empty where the plane crosses nothing).
+    start : (B,) int
+        Position of the point nearest ``P[b]`` in its chain.
+    closed : (B,) bool
+    odd : (B,) bool
+        Planes whose crossed faces do not link one-to-one (non-manifold edges, inconsistent
+        winding): their chain is left empty, the caller slices them one by one.
+    """
+    B = len(P)
+    pn = np.einsum("ij,ij->i", P, N)
+    g = index.batch_grid()
+    # coarse cells whose box the plane crosses, (planes x coarse cells) in chunks
+    ncc = len(g.coarse_c)
+    per = max(1, chunk_cells // max(ncc, 1))
+    pls, ccs = [], []
+    an = np.abs(N)
+    for s in range(0, B, per):
+        dc = np.abs(N[s:s + per] @ g.coarse_c.T - pn[s:s + per, None])
+        pl, cc = np.nonzero(dc <= an[s:s + per] @ g.coarse_h.T)
+        pls.append(pl + s)
+        ccs.append(cc)
+    pl = np.concatenate(pls)
+    cc = np.concatenate(ccs)
+    # their fine cells, tested the same way
+    fine = _ranges(g.coarse_ptr[cc], g.coarse_ptr[cc + 1] - g.coarse_ptr[cc])
+    pl = np.repeat(pl, g.coarse_ptr[cc + 1] - g.coarse_ptr[cc])
+    nn = N[pl]
+    df = np.abs(np.einsum("ij,ij->i", g.fine_c[fine], nn) - pn[pl])
+    keep = df <= np.einsum("ij,ij->i", g.fine_h[fine], np.abs(nn))
+    fine, pl = fine[keep], pl[keep]
+    # their faces (slots): signed distances of the three vertices
+    cnt = g.fine_ptr[fine + 1] - g.fine_ptr[fine]
+    slot = _ranges(g.fine_ptr[fine], cnt)
+    pl = np.repeat(pl, cnt)
+    X = g.xyz[slot]
+    # measured from P as slice_chain measures them: a vertex at P is at exactly 0
+    Pp = P[pl]
+    d = ((X[:, 0::3] - Pp[:, 0:1]) * N[pl, 0:1] + (X[:, 1::3] - Pp[:, 1:2]) * N[pl, 1:2]
+         + (X[:, 2::3] - Pp[:, 2:3]) * N[pl, 2:3])
+    sg = d >= 0.0
+    code = ((sg[:, 0] != sg[:, 1]).astype(np.int64) + 2 * (sg[:, 1] != sg[:, 2])
+            + 4 * (sg[:, 2] != sg[:, 0]))
+    cf = np.flatnonzero(code)
+    # still plane-major: every step above kept the (plane, cell) order of the coarse test
+    code, slot, pl, d, sg = code[cf], slot[cf], pl[cf], d[cf], sg[cf]
+    face = g.face[slot]
+    fv = g.fv[slot]
+    m = len(code)
+    mcount = np.bincount(pl, minlength=B)
+    cptr = np.concatenate([[0], np.cumsum(mcount)])
+    sa = _SLOT_A[code]
+    sb = _SLOT_B[code]
+    rng = np.arange(m)
+    exit_a = sg[rng, sa] & ~sg[rng, (sa + 1) % 3]
+    sx = np.where(exit_a, sa, sb)
+    se = np.where(exit_a, sb, sa)
+    fe = index.face_edges[face]
+    ex_edge = fe[rng, sx]
+    en_edge = fe[rng, se]
+    # successor: the (last, as slice_chain's scratch array keeps the last write) face whose
+    # entry edge is this face's exit edge, in the same plane; predecessor likewise
+    nxt, prv = _link(index, pl, cptr, ex_edge, en_edge)
+    has_n = nxt >= 0
+    has_p = prv >= 0
+    bad = np.zeros(m, dtype=bool)
+    bad[has_n] = prv[nxt[has_n]] != rng[has_n]
+    bad[has_p] |= nxt[prv[has_p]] != rng[has_p]
+    odd = np.zeros(B, dtype=bool)
+    odd[pl[bad]] = True
+    # start: the crossed face whose centroid is nearest P (the first in cell order on ties)
+    empty = mcount == 0
+    s_node = np.full(B, -1, dtype=np.int64)
+    if m:
+        dist = ((g.centroid[slot] - P[pl]) ** 2).sum(axis=1)
+        ne_ptr = cptr[:-1][~empty]
+        dmin = np.full(B, np.inf)
+        dmin[~empty] = np.minimum.reduceat(dist, ne_ptr)
+        s_node[~empty] = np.minimum.reduceat(np.where(dist == dmin[pl], rng, m), ne_ptr)
+    live = ~empty & ~odd
+    lp = np.flatnonzero(live)
+    s_live = s_node[lp]
+    f_pl, f_node, f_step, back, _ = _walk(nxt, s_live, mcount[lp])
+    closed = np.zeros(B, dtype=bool)
+    closed[lp] = back
+    opn = ~back
+    o_idx = np.flatnonzero(opn)
+    b_pl, b_node, b_step, _, b_cnt = _walk(prv, s_live[o_idx], mcount[lp][o_idx])
+    b_pl = o_idx[b_pl]
+    nback = np.zeros(len(lp), dtype=np.int64)
+    nback[o_idx] = b_cnt
+    # one chain per live plane: [entry of the first face if open] + backward (reversed) +
+    # start + forward; the key orders them: plane, then position
+    L = len(lp)
+    node = np.concatenate([b_node, s_live, f_node])
+    plane = np.concatenate([b_pl, np.arange(L), f_pl])
+    pos = np.concatenate([nback[b_pl] - 1 - b_step, nback, nback[f_pl] + 1 + f_step])
+    slot = sx[node]
+    # the first face of an open chain also gives its entry point, before everything else
+    first_of_open = np.full(L, -1, dtype=np.int64)
+    # the first face is the deepest backward node, or the start when there is none
+    first_of_open[o_idx] = s_live[o_idx]
+    if len(b_pl):
+        last = b_step == nback[b_pl] - 1
+        first_of_open[b_pl[last]] = b_node[last]
+    node = np.concatenate([first_of_open[o_idx], node])
+    plane = np.concatenate([o_idx, plane])
+    pos = np.concatenate([np.full(len(o_idx), -1), pos])
+    slot = np.concatenate([se[first_of_open[o_idx]], slot])
+    pos = pos + opn[plane]  # open chains: the entry point is position 0
+    order = np.lexsort((pos, plane))
+    node, plane, slot = node[order], plane[order], slot[order]
+    ln = np.bincount(plane, minlength=L)
+    ptr = np.zeros(B + 1, dtype=np.int64)
+    lens = np.zeros(B, dtype=np.int64)
+    lens[lp] = ln
+    ptr[1:] = np.cumsum(lens)
+    start = np.zeros(B, dtype=np.int64)
+    start[lp] = nback + opn
+    sb2 = (slot + 1) % 3
+    va = fv[node, slot]
+    vb = fv[node, sb2]
+    da = d[node, slot]
+    db = d[node, sb2]
+    t = (da / (da - db))[:, None]
+    pa = index.vertices[va]
+    pts = pa + t * (index.vertices[vb] - pa)
+    na = index.normals[va]
+    nr = na + t * (index.normals[vb] - na)
+    nr /= np.maximum(np.linalg.norm(nr, axis=1), 1e-300)[:, None]
+    return pts, nr, ptr, start, closed, odd
+
+
+def _link(index, pl, cptr, ex_edge, en_edge, budget: int = 1 << 22):
+    """Successor and predecessor of every crossed face of a batch, (m,) int each (-1: none).
+
+    A scratch array indexed by (plane, edge) holds the last face entering through each edge, as
+    :func:`slice_chain`'s does for one plane; planes go in groups small enough for the
+    scratch to stay within ``budget`` entries. Stale entries are rejected by checking them.
+    """
+    m = len(pl)
+    nxt = np.full(m, -1, dtype=np.int64)
+    prv = np.full(m, -1, dtype=np.int64)
+    if not m:
+        return nxt, prv
+    ne = len(index._edge_slot)
+    if getattr(index, "_link_scratch", None) is None:
+        index._link_scratch = np.zeros(max(budget, ne), dtype=np.int64)
+    scratch = index._link_scratch
+    per = max(1, len(scratch) // ne)
+    B = len(cptr) - 1
+    for s in range(0, B, per):
+        lo, hi = int(cptr[s]), int(cptr[min(B, s + per)])
+        if hi == lo:
+            continue
+        off = (pl[lo:hi] - s) * ne
+        kex = off + ex_edge[lo:hi]
+        ken = off + en_edge[lo:hi]
+        r = np.arange(lo, hi)
+        scratch[ken] = r
+        c = scratch[kex]
+        ok = (c >= lo) & (c < hi)
+        c = np.where(ok, c, lo)
+        ok &= en_edge[c] == ex_edge[lo:hi]
+        ok &= pl[c] == pl[lo:hi]
+        nxt[lo:hi] = np.where(ok, c, -1)
+        scratch[kex] = r
+        c = scratch[ken]
+        ok = (c >= lo) & (c < hi)
+        c = np.where(ok, c, lo)
+        ok &= ex_edge[c] == en_edge[lo:hi]
+        ok &= pl[c] == pl[lo:hi]
+        prv[lo:hi] = np.where(ok, c, -1)
+    return nxt, prv
+
+
+@dataclass
+class _BatchFit:
+    """The cut and fitted chains of one batch of planes (see :func:`cut_and_fit_batch`)."""
+
+    ok: np.ndarray  # (B,) bool: a fitted section (the per-plane fit did not return None)
+    nodes: list  # per plane: indices into the batch's pts/nrm, in chain order (or None)
+    closed: np.ndarray  # (B,) bool
+    n_new: np.ndarray  # (B, 3)
+    spread: np.ndarray  # (B,)
+    error: np.ndarray  # (B,)
+    length: np.ndarray  # (B,)
+    count: np.ndarray  # (B,) int, points kept
+
+
+def _fit_groups(pts, nrm, sel, gptr, gclosed, gn):
+    """Gauss-map fit of node groups (``sel[gptr[g]:gptr[g+1]]``), vectorised :func:`fit`.
+
+    Returns ok (G,) bool and n_new (G, 3), spread, error, length (G,).
+    """
+    G = len(gclosed)
+    glen = np.diff(gptr)
+    ok = glen >= 3
+    n_new = np.array(gn, dtype=np.float64, copy=True)
+    spread = np.zeros(G)
+    err = np.zeros(G)
+    length = np.zeros(G)
+    if not ok.any() or not len(sel):
+        return ok, n_new, spread, err, length
+    gid = np.repeat(np.arange(G), glen)
+    p = pts[sel]
+    q = nrm[sel]
+    seg = np.linalg.norm(p[1:] - p[:-1], axis=1)
+    last_in = np.zeros(len(sel), dtype=bool)
+    last_in[gptr[1:] - 1] = True
+    seg = np.where(last_in[:-1], 0.0, seg)
+    w = np.zeros(len(sel))
+    w[:-1] += 0.5 * seg
+    w[1:] += 0.5 * seg
+    wrap = gclosed & (glen > 2)
+    gw = np.flatnonzero(wrap)
+    if len(gw):
+        a, b = gptr[gw], gptr[gw + 1] - 1
+        lst = 0.5 * np.linalg.norm(p[a] - p[b], axis=1)
+        w[a] += lst
+        w[b] += lst
+    nz = glen > 0
+    wsum = np.zeros(G)
+    wsum[nz] = np.add.reduceat(w, gptr[:-1][nz])
+    ok &= wsum > 0
+    wn = w / np.maximum(wsum, 1e-300)[gid]
+    prod = np.stack([q[:, 0] * q[:, 0], q[:, 1] * q[:, 1], q[:, 2] * q[:, 2],
+                     q[:, 0] * q[:, 1], q[:, 0] * q[:, 2], q[:, 1] * q[:, 2],
+                     q[:, 0], q[:, 1], q[:, 2]], axis=1) * wn[:, None]
+    acc = np.zeros((G, 9))
+    acc[nz] = np.add.reduceat(prod, gptr[:-1][nz], axis=0)
+    S = np.empty((G, 3, 3))
+    S[:, 0, 0], S[:, 1, 1], S[:, 2, 2] = acc[:, 0], acc[:, 1], acc[:, 2]
+    S[:, 0, 1] = S[:, 1, 0] = acc[:, 3]
+    S[:, 0, 2] = S[:, 2, 0] = acc[:, 4]
+    S[:, 1, 2] = S[:, 2, 1] = acc[:, 5]
+    mu = acc[:, 6:9]
+    ce, cv = np.linalg.eigh(S - mu[:, :, None] * mu[:, None, :])
+    tr = np.maximum(ce.sum(axis=1), 1e-300)
+    centred = (ce[:, 1] > 0.05 * tr) & ((mu * mu).sum(axis=1) > 1e-6)
+    se, sv = np.linalg.eigh(S)
+    evals = np.where(centred[:, None], ce, se)
+    evecs = np.where(centred[:, None, None], cv, sv)
+    spread = np.maximum(evals[:, 1], 0.0)
+    # no evidence (all normals alike): keep the plane, made to contain them
+    m3 = evecs[:, :, 2]
+    nn = gn - (gn * m3).sum(axis=1)[:, None] * m3
+    ln = np.linalg.norm(nn, axis=1)
+    flat = np.where((ln > 1e-12)[:, None], nn / np.maximum(ln, 1e-300)[:, None], gn)
+    e0 = evecs[:, :, 0]
+    e0 = np.where(((e0 * gn).sum(axis=1) < 0)[:, None], -e0, e0)
+    n_new = np.where((spread < 1e-6)[:, None], flat, e0)
+    # the residual about the cutting plane (see _cut_error)
+    wn2 = w / np.where(wsum > 0, wsum, 1.0)[gid]
+    dots = (q * gn[gid]).sum(axis=1)
+    mean = np.zeros(G)
+    mean[nz] = np.add.reduceat(wn2 * dots, gptr[:-1][nz])
+    r = np.where(centred[gid], dots - mean[gid], dots)
+    err[nz] = np.add.reduceat(wn2 * r * r, gptr[:-1][nz])
+    length = wsum
+    return ok, n_new, spread, err, length
+
+
+def cut_and_fit_batch(pts, nrm, ptr, start, closed, N, dev_tol, jump_tol,
+                      crease_step=np.radians(3.0), crease_turn=np.radians(20.0)) -> _BatchFit:
+    """:func:`_cut_and_fit` (with :func:`_cut_chain`) for every chain of a batch at once."""
+    B = len(start)
+    lens = np.diff(ptr)
+    ok = np.zeros(B, dtype=bool)
+    out = _BatchFit(ok=ok, nodes=[None] * B, closed=np.zeros(B, dtype=bool),
+                    n_new=np.array(N, dtype=np.float64, copy=True), spread=np.zeros(B),
+                    error=np.zeros(B), length=np.zeros(B), count=np.zeros(B, dtype=np.int64))
+    live = np.flatnonzero(lens > 0)
+    if not len(live):
+        return out
+    C = len(live)
+    k = lens[live]
+    cp = ptr[live]
+    s = start[live]
+    cl = closed[live]
+    n = N[live]
+    T = int(k.sum())
+    cid = np.repeat(np.arange(C), k)
+    node = np.repeat(cp, k) + (np.arange(T) - np.repeat(np.cumsum(k) - k, k))
+    q = node - cp[cid]  # position in the chain
+    P, R = pts[node], nrm[node]
+    kk = k[cid]
+    clc = cl[cid]
+    dev = np.arcsin(np.clip((R * n[cid]).sum(axis=1), -1.0, 1.0))
+    # reference angle: the median of the (up to) five points around the start
+    o = s[:, None] + np.arange(-2, 3)[None, :]
+    wval = np.where(cl[:, None], True, (o >= 0) & (o < k[:, None]))
+    oi = np.where(cl[:, None], o % k[:, None], np.clip(o, 0, k[:, None] - 1))
+    vals = np.where(wval, dev[(np.cumsum(k) - k)[:, None] + oi], np.inf)
+    vals.sort(axis=1)
+    ref = vals[np.arange(C), wval.sum(axis=1) // 2]
+    bad = np.abs(dev - ref[cid]) > dev_tol
+    cj = np.cos(jump_tol)
+    notlast = q < kk - 1
+    cosj = np.zeros(T)
+    cosj[:-1] = (R[:-1] * R[1:]).sum(axis=1)
+    jump = notlast & (cosj < cj)
+    first = np.cumsum(k) - k
+    lastn = first + k - 1
+    cosw = (R[lastn] * R[first]).sum(axis=1)
+    # crease: the angle to the plane steps across a few points while the normal turns
+    base = (first)[cid]
+
+    def at(off):
+        j = q + off
+        j = np.where(clc, j % kk, np.clip(j, 0, kk - 1))
+        return base + j
+
+    left = (dev[at(-2)] + dev[at(-1)] + dev) / 3.0
+    right = (dev[at(1)] + dev[at(2)] + dev[at(3)]) / 3.0
+    turn = (R[at(-2)] * R[at(3)]).sum(axis=1)
+    ad = np.abs(dev[1:] - dev[:-1])
+    nl = np.flatnonzero(notlast[:-1])
+    adv = ad[nl]
+    adc = cid[nl]
+    order = np.lexsort((adv, adc))
+    km1 = k - 1
+    aoff = np.cumsum(km1) - km1
+    pick = aoff + km1 // 2
+    jit = np.zeros(C)
+    has = km1 > 0
+    jit[has] = adv[order][pick[has]]
+    jitter = 1.4826 * jit / np.sqrt(2.0)
+    step_tol = np.maximum(crease_step, 4.0 * np.sqrt(2.0 / 3.0) * jitter)
+    crease = ((kk >= 8) & (np.abs(right - left) > step_tol[cid])
+              & (turn < np.cos(crease_turn)))
+    any_bad = np.add.reduceat(bad.astype(np.int64), first) > 0
+    any_jump = np.add.reduceat(jump.astype(np.int64), first) > 0
+    whole_ok = cl & ~any_bad & ~any_jump & (cosw >= cj)
+    big = np.int64(1 << 40)
+    # open chains: stop at the first blocked step on either side of the start
+    jo = jump | (crease & notlast)
+    nxt_bad = np.zeros(T, dtype=bool)
+    nxt_bad[:-1] = bad[1:]
+    blocked_o = notlast & (jo | nxt_bad)
+    blocked_b = notlast & (jo | bad)
+    sc = s[cid]
+    first_ptr = np.append(first, T)
+    end = np.minimum(_seg_first(blocked_o & (q >= sc), q, first_ptr, big), k - 1)
+    beg = -_seg_first(blocked_b & (q < sc), -q, first_ptr, big)  # max q < s, or -big
+    beg = np.where(beg < 0, 0, beg + 1)
+    # closed chains: the run of unblocked steps through the start
+    wrapj = np.zeros(T, dtype=bool)
+    wrapj[lastn] = cosw < cj
+    jc = np.where(notlast, jump, wrapj) | crease
+    nb = bad[base + (q + 1) % kk]
+    blocked_c = jc | nb
+    rel = (q - sc) % kk
+    fst = _seg_first(blocked_c, rel, first_ptr, big)
+    lst = -_seg_first(blocked_c, -rel, first_ptr, big)
+    whole = cl & (fst >= big) & ~any_bad  # nothing blocked: the whole loop, closed
+    nback = np.where(fst >= big, 0, k - 1 - lst)
+    ocut = ~cl & ((beg > 0) | (end < k - 1))
+    # kept nodes and their order
+    keep_open = ~clc & (q >= beg[cid]) & (q <= end[cid])
+    keep_cl = clc & (whole[cid] | (rel <= fst[cid]) | (rel > lst[cid]))
+    keep = keep_open | keep_cl
+    okey = np.where(clc & ~whole[cid], (rel + nback[cid]) % kk, q)
+    ki = np.flatnonzero(keep)
+    ko = ki[np.lexsort((okey[ki], cid[ki]))]
+    glen = np.bincount(cid[ko], minlength=C)
+    gptr = np.concatenate([[0], np.cumsum(glen)])
+    gclosed = whole.copy()
+    sel = node[ko]
+    a_ok, a_n, a_sp, a_err, a_len = _fit_groups(pts, nrm, sel, gptr, gclosed, n)
+    # a loop cut only at creases is also fitted whole
+    cut = (cl & ~whole) | ocut
+    tw = np.flatnonzero(cl & cut & whole_ok)
+    use_b = np.zeros(C, dtype=bool)
+    if len(tw):
+        bsel = node[_ranges(first[tw], k[tw])]
+        bptr = np.concatenate([[0], np.cumsum(k[tw])])
+        b_ok, b_n, b_sp, b_err, b_len = _fit_groups(pts, nrm, bsel, bptr,
+                                                    np.ones(len(tw), dtype=bool), n[tw])
+        take = b_ok & (~a_ok[tw] | (b_err <= 3.0 * a_err[tw] + 1e-4))
+        tt = tw[take]
+        use_b[tt] = True
+        a_ok[tt] = True
+        a_n[tt], a_sp[tt], a_err[tt], a_len[tt] = b_n[take], b_sp[take], b_err[take], b_len[take]
+        gclosed[tt] = True
+        bstarts = bptr[:-1][take]
+        for c, b0 in zip(tt.tolist(), bstarts.tolist()):
+            out.nodes[live[c]] = bsel[b0:b0 + int(k[c])]
+    ok[live] = a_ok
+    out.closed[live] = gclosed
+    out.n_new[live] = a_n
+    out.spread[live] = a_sp
+    out.error[live] = a_err
+    out.length[live] = a_len
+    cnt = np.where(use_b, k, glen)
+    out.count[live] = cnt
+    for c in np.flatnonzero(a_ok & ~use_b).tolist():
+        out.nodes[live[c]] = sel[gptr[c]:gptr[c + 1]]
+    return out
+
+
+def _ranges(starts, lens):
+    """Concatenated ``arange(starts[i], starts[i] + lens[i])``."""
+    total = int(lens.sum())
+    return np.repeat(starts - (np.cumsum(lens) - lens), lens) + np.arange(total)
+
+
+class _PlaneRun:
+    """State of one start plane's iteration (the locals of :func:`iterate_plane`)."""
+
+    __slots__ = ("n", "best", "best_score", "since", "seen", "it", "polish", "known")
+
+    def __init__(self, n, known):
+        self.n = n
+        self.best = None
+        self.best_score = np.inf
+        self.since = 0
+        self.seen = []
+        self.it = 0
+        self.polish = False
+        self.known = known
+
+
+def iterate_planes(index: SlicingIndex, P: np.ndarray, N0: np.ndarray, params: SectionParams,
+                   known: list | None = None, max_batch: int = 4096,
+                   progress=None, cancel=None) -> list:
+    """:func:`iterate_plane` for many start planes at once, in lock step.
+
+    Every round slices all planes still iterating (:func:`slice_batch`), cuts and fits them
+    (:func:`cut_and_fit_batch`), then applies the per-plane rules of :func:`iterate_plane`
+    (best iterate, patience, cycles, the polish slice, the ``known`` shortcut).
+
+    Parameters
+    ----------
+    P, N0 : (B, 3) float
+        Seed points and start plane normals.
+    known : list of (_Iterate or None), optional
+        Per plane, the other start plane's result (see :func:`iterate_plane`).
+
+    Returns
+    -------
+    list of (_Iterate or None), one per plane.
+    """
+    from freecad_pcs.engine.types import Cancelled
+
+    B = len(P)
+    dev_tol = np.radians(params.dev_tol_deg)
+    jump_tol = np.radians(params.jump_tol_deg)
+    cos_tol = np.cos(np.radians(params.tol_deg))
+    cos_pol = np.cos(np.radians(0.2))
+    N0 = N0 / np.linalg.norm(N0, axis=1)[:, None]
+    runs = [_PlaneRun(N0[i], None if known is None else known[i]) for i in range(B)]
+    result = [None] * B
+    active = list(range(B))
+    rounds = 0
+    while active:
+        if cancel is not None and cancel():
+            raise Cancelled("cancelled during sections")
+        rounds += 1
+        nxt_active = []
+        for s0 in range(0, len(active), max_batch):
+            act = active[s0:s0 + max_batch]
+            ia = np.asarray(act, dtype=np.int64)
+            Pa = P[ia]
+            Na = np.array([runs[i].n for i in act])
+            pts, nrm, ptr, start, closed, odd = slice_batch(index, Pa, Na)
+            fit = cut_and_fit_batch(pts, nrm, ptr, start, closed, Na, dev_tol, jump_tol)
+            odd_l = odd.tolist()
+            ok_l = fit.ok.tolist()
+            cnt_l = fit.count.tolist()
+            err_l = fit.error.tolist()
+            spr_l = fit.spread.tolist()
+            len_l = fit.length.tolist()
+            cl_l = fit.closed.tolist()
+            for j, i in enumerate(act):
+                r = runs[i]
+                n = Na[j]
+                if odd_l[j]:  # faces that do not link one-to-one: the per-plane slice
+                    one = index.slice(Pa[j], n)
+                    f = None if one is None else _cut_and_fit(one[0], one[1], one[3], one[4],
+                                                              n, dev_tol, jump_tol)
+                    if f is None or len(f[0]) < params.min_points:
+                        good = False
+                    else:
+                        good = True
+                        c_pts, c_nrm, c_closed, w, n_new, spread, _c, err = f
+                        length = float(w.sum())
+                        npts = None
+                else:
+                    good = ok_l[j] and cnt_l[j] >= params.min_points
+                    if good:
+                        err, spread, length, c_closed = err_l[j], spr_l[j], len_l[j], cl_l[j]
+                        n_new = fit.n_new[j]
+                        npts = fit.nodes[j]
+                if r.polish:
+                    # the polish slice at the fixed point, kept unless clearly worse
+                    if good:
+                        sc = (err + 1e-9) / (spread + 1e-9)
+                        if sc <= 1.5 * r.best_score + 1e-9:
+                            r.best = _Iterate(
+                                n=n, points=pts[npts] if npts is not None else c_pts,
+                                normals=nrm[npts] if npts is not None else c_nrm,
+                                closed=bool(c_closed), error=float(err), spread=float(spread),
+                                iterations=r.it + 1, length=float(length))
+                    result[i] = r.best
+                    continue
+                r.it += 1
+                if not good:
+                    result[i] = r.best
+                    continue
+                sc = (err + 1e-9) / (spread + 1e-9)
+                is_best = r.best is None or sc < r.best_score
+                if is_best:
+                    r.best = _Iterate(
+                        n=n, points=pts[npts] if npts is not None else c_pts,
+                        normals=nrm[npts] if npts is not None else c_nrm,
+                        closed=bool(c_closed), error=float(err), spread=float(spread),
+                        iterations=r.it, length=float(length))
+                    r.best_score = sc
+                    r.since = 0
+                else:
+                    r.since += 1
+                dot = float(n_new @ n)
+                if dot >= cos_tol:
+                    if is_best and dot < cos_pol:
+                        r.polish = True
+                        r.n = n_new
+                        nxt_active.append(i)
+                    else:
+                        result[i] = r.best
+                    continue
+                r.seen.append(n)
+                if r.since >= params.patience or any(
+                        abs(float(n_new @ qq)) >= cos_tol for qq in r.seen[:-1]):
+                    result[i] = r.best
+                    continue
+                kn = r.known
+                if kn is not None and abs(float(n_new @ kn.n)) >= cos_tol:
+                    result[i] = kn if _score(kn) <= r.best_score else r.best
+                    continue
+                if r.it >= params.max_iterations:
+                    result[i] = r.best
+                    continue
+                r.n = n_new
+                nxt_active.append(i)
+        active = nxt_active
+        if progress is not None:
+            progress(B - len(active), B)
+    log.debug("%d planes iterated in %d rounds", B, rounds)
+    return result
+
+
+def _sections_batched(index, model, seeds, params, progress, cancel) -> list[Section]:
+    """:func:`compute_section` for every seed, both start planes iterated in lock step."""
+    if not len(seeds):
+        return []
+    p = model.vertices[seeds]
+    vn = model.vertex_normals[seeds]
+    n1 = np.cross(model.kmax[seeds], vn)
+    n2 = np.cross(model.kmin[seeds], vn)
+    total = 2 * len(seeds)
+
+    def sub(offset):
+        if progress is None:
+            return None
+        return lambda done, _n: progress(offset + done, total)
+
+    a = iterate_planes(index, p, n1, params, progress=sub(0), cancel=cancel)
+    b = iterate_planes(index, p, n2, params, known=a, progress=sub(len(seeds)), cancel=cancel)
+    out = []
+    eps = 1e-9 * model.bbox_diagonal
+    for k, s in enumerate(seeds.tolist()):
+        best, which = _choose(a[k], b[k], params)
+        if best is None or best.spread < params.min_spread * 0.1:
+            continue
+        pts, nr = _dedupe(best.points, best.normals, eps)
+        if len(pts) < 3:
+            continue
+        out.append(Section(id=len(out), seed_vertex=int(s), origin=p[k].copy(),
+                           normal=best.n.copy(), points=pts, normals=nr,
+                           closed=bool(best.closed), gauss_fit_error=float(best.error),
+                           iterations=int(best.iterations), start_plane=which))
     return out

@@ -196,3 +196,62 @@ def test_seeds_are_spread(sample_cache):
     nn = d[:, 1]
     # uniform: no clumps (nearest-seed distances within a factor ~4 of each other)
     assert nn.min() > 0.25 * np.median(nn)
+
+
+def _planes(m, k, random_state=0):
+    """k planes through points near (not on) seed vertices, start normals slightly tilted."""
+    r = np.random.default_rng(random_state)
+    seeds = select_seeds(m, k, random_state)
+    p = m.vertices[seeds] + 1e-4 * m.mean_edge_length * r.normal(size=(len(seeds), 3))
+    n = np.cross(m.kmax[seeds], m.vertex_normals[seeds]) + 0.2 * r.normal(size=(len(seeds), 3))
+    return p, n / np.linalg.norm(n, axis=1)[:, None]
+
+
+@pytest.mark.parametrize("name", ["tee", "mug"])
+def test_slice_batch_matches_slice_chain(sample_cache, name):
+    # the lock-step slicer returns, plane by plane, the chain the per-plane slicer returns
+    m = meshprep.from_trimesh(sample_cache(name, noise=0.001).mesh)
+    index = sc.SlicingIndex(m)
+    p, n = _planes(m, 150)
+    pts, nrm, ptr, start, closed, odd = sc.slice_batch(index, p, n)
+    assert not odd.any()
+    dev, jump = np.radians(10.0), np.radians(150.0)
+    fit = sc.cut_and_fit_batch(pts, nrm, ptr, start, closed, n, dev, jump)
+    n_fit = 0
+    for b in range(len(p)):
+        one = sc.slice_chain(index, p[b], n[b])
+        if one is None:
+            assert ptr[b + 1] == ptr[b]
+            continue
+        np.testing.assert_allclose(pts[ptr[b]:ptr[b + 1]], one[0], atol=1e-12 * m.bbox_diagonal)
+        np.testing.assert_allclose(nrm[ptr[b]:ptr[b + 1]], one[1], atol=1e-9)
+        assert start[b] == one[3] and closed[b] == one[4]
+        f = sc._cut_and_fit(one[0], one[1], one[3], one[4], n[b], dev, jump)
+        assert fit.ok[b] == (f is not None)
+        if f is None:
+            continue
+        n_fit += 1
+        np.testing.assert_allclose(pts[fit.nodes[b]], f[0])
+        assert fit.closed[b] == f[2] and fit.count[b] == len(f[0])
+        assert fit.length[b] == pytest.approx(float(f[3].sum()), rel=1e-9)
+        assert fit.spread[b] == pytest.approx(f[5], rel=1e-6, abs=1e-12)
+        assert fit.error[b] == pytest.approx(f[7], rel=1e-6, abs=1e-12)
+        if f[5] > 1e-6:
+            assert float(fit.n_new[b] @ f[4]) > 1 - 1e-9
+    assert n_fit > 100
+
+
+def test_batched_sections_match_seed_by_seed(sample_cache):
+    # the default (lock step) and the seed-by-seed loop find the same sections; they may only
+    # differ where a vertex lies on a plane to rounding (the two round its distance apart)
+    m = meshprep.from_trimesh(sample_cache("box_cylinders", noise=0.001).mesh)
+    seeds = select_seeds(m, 150, 0)
+    a = sc.compute_sections(m, seeds)
+    b = sc.compute_sections(m, seeds, batched=False)
+    assert abs(len(a) - len(b)) <= 2
+    bs = {s.seed_vertex: s for s in b}
+    same = sum(1 for s in a if s.seed_vertex in bs
+               and abs(float(s.normal @ bs[s.seed_vertex].normal)) > np.cos(np.radians(0.1))
+               and s.closed == bs[s.seed_vertex].closed
+               and len(s.points) == len(bs[s.seed_vertex].points))
+    assert same >= 0.95 * len(b)
