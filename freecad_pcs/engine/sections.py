@@ -17,6 +17,11 @@ For each seed vertex ``p`` two start planes are tried, with normals ``Kmax x N``
 The start plane whose result has the lower Gauss-map fit residual wins (paper); when both are
 exact (a clean box or a capped cylinder can be cut cleanly in two directions), the shorter
 section wins, which is the cross-section of an elongated body.
+
+:func:`compute_sections` runs this for all seeds at once (:func:`iterate_planes`): every round
+slices, cuts and fits all planes still iterating in one numpy pass (:func:`slice_batch`,
+:func:`cut_and_fit_batch`), so a slice's cost is its faces, not a few hundred numpy calls;
+``batched=False`` runs the per-plane functions seed by seed, with the same results.
 """
 
 from __future__ import annotations
@@ -97,6 +102,9 @@ class SlicingIndex:
         self._mean_edge = float(model.mean_edge_length)
         self._grid = None
         self._link_scratch = None
+        # position of each face in the order candidate_faces lists faces (cell, then face id)
+        self.face_rank = np.empty(len(f), dtype=np.int64)
+        self.face_rank[order] = np.arange(len(f))
 
     def batch_grid(self) -> "_BatchGrid":
         """The two-level grid :func:`slice_batch` uses (built on first use)."""
@@ -199,11 +207,13 @@ def slice_chain(index: SlicingIndex, p: np.ndarray, n: np.ndarray):
     faces = index.candidate_faces(p, n)
     if len(faces) == 0:
         return None
-    # signed distances of all vertices at once (one matrix-vector product), then gathered per
-    # candidate face: cheaper than filtering by centroid first and gathering 3x3 coordinates.
+    # signed distances of all vertices at once, then gathered per candidate face: cheaper than
+    # filtering by centroid first and gathering 3x3 coordinates.
     # Measured from p, so the seed vertex (on every one of its planes) is at exactly 0 and
-    # always on the positive side, whatever the rounding of n
-    dv = (index.vertices - p) @ n
+    # always on the positive side, whatever the rounding of n; written out per coordinate as
+    # slice_batch computes it, so both give the same bits for vertices on the plane
+    v = index.vertices
+    dv = (v[:, 0] - p[0]) * n[0] + (v[:, 1] - p[1]) * n[1] + (v[:, 2] - p[2]) * n[2]
     fv = index.faces[faces]
     d = dv[fv]  # (m,3)
     sg = d >= 0.0
@@ -432,9 +442,9 @@ def iterate_plane(index: SlicingIndex, p: np.ndarray, n0: np.ndarray,
             break
         # err: residual of the normals about the *cutting* plane: the section returned is the
         # one cut by n, so it is judged against n (the fitted n_new would flatter a tilted cut)
-        pts, nrm, closed, w, n_new, spread, centred, err = f
+        pts, nrm, closed, _w, n_new, spread, _centred, err, length = f
         cur = _Iterate(n=n, points=pts, normals=nrm, closed=closed, error=err, spread=spread,
-                       iterations=it, length=float(w.sum()))
+                       iterations=it, length=length)
         if best is None or _score(cur) < _score(best):
             best = cur
             since_best = 0
@@ -470,12 +480,14 @@ def _cut_and_fit(pts, nrm, start, closed, n, dev_tol, jump_tol):
     def fit(c_pts, c_nrm, c_closed):
         if len(c_pts) < 3:
             return None
-        w = _segment_weights(c_pts, c_closed)
-        if w.sum() <= 0:
+        # the fit of cut_and_fit_batch, on one group: both paths give the same bits
+        ok, n_new, spread, err, length, centred = _fit_groups(
+            c_pts, c_nrm, np.arange(len(c_pts)), np.array([0, len(c_pts)]),
+            np.array([bool(c_closed)]), n[None, :])
+        if not ok[0]:
             return None
-        n_new, _e, spread, centred = gauss_fit(c_nrm, w, n)
-        return (c_pts, c_nrm, c_closed, w, n_new, spread, centred,
-                _cut_error(c_nrm, w, n, centred))
+        return (c_pts, c_nrm, c_closed, _segment_weights(c_pts, c_closed), n_new[0],
+                float(spread[0]), bool(centred[0]), float(err[0]), float(length[0]))
 
     a = _cut_chain(pts, nrm, start, closed, n, dev_tol, jump_tol)
     fa = fit(a[0], a[1], a[3])
@@ -494,9 +506,9 @@ def _polish(index, p, n, params, dev_tol, jump_tol, it):
     f = _cut_and_fit(pts, nrm, start, closed, n, dev_tol, jump_tol)
     if f is None or len(f[0]) < params.min_points:
         return None
-    pts, nrm, closed, w, _n_new, spread, centred, err = f
+    pts, nrm, closed, _w, _n_new, spread, _centred, err, length = f
     return _Iterate(n=n, points=pts, normals=nrm, closed=closed, error=err, spread=spread,
-                    iterations=it, length=float(w.sum()))
+                    iterations=it, length=length)
 
 
 def _cut_error(nrm, w, n, centred):
@@ -728,7 +740,8 @@ def slice_batch(index: SlicingIndex, P: np.ndarray, N: np.ndarray, chunk_cells: 
     bad[has_p] |= nxt[prv[has_p]] != rng[has_p]
     odd = np.zeros(B, dtype=bool)
     odd[pl[bad]] = True
-    # start: the crossed face whose centroid is nearest P (the first in cell order on ties)
+    # start: the crossed face whose centroid is nearest P; on ties the one slice_chain takes
+    # (the first in its candidate order, ``index.face_rank``)
     empty = mcount == 0
     s_node = np.full(B, -1, dtype=np.int64)
     if m:
@@ -736,7 +749,13 @@ def slice_batch(index: SlicingIndex, P: np.ndarray, N: np.ndarray, chunk_cells: 
         ne_ptr = cptr[:-1][~empty]
         dmin = np.full(B, np.inf)
         dmin[~empty] = np.minimum.reduceat(dist, ne_ptr)
-        s_node[~empty] = np.minimum.reduceat(np.where(dist == dmin[pl], rng, m), ne_ptr)
+        tie = dist == dmin[pl]
+        rank = index.face_rank[face]
+        big = np.int64(len(index.faces))
+        rmin = np.full(B, big)
+        rmin[~empty] = np.minimum.reduceat(np.where(tie, rank, big), ne_ptr)
+        s_node[~empty] = np.minimum.reduceat(np.where(tie & (rank == rmin[pl]), rng, m),
+                                             ne_ptr)
     live = ~empty & ~odd
     lp = np.flatnonzero(live)
     s_live = s_node[lp]
@@ -849,9 +868,24 @@ class _BatchFit:
 
 
 def _fit_groups(pts, nrm, sel, gptr, gclosed, gn):
-    """Gauss-map fit of node groups (``sel[gptr[g]:gptr[g+1]]``), vectorised :func:`fit`.
+    """Gauss-map fit of node groups (``sel[gptr[g]:gptr[g+1]]``): :func:`gauss_fit` with the
+    segment weights of :func:`_segment_weights` and the residual of :func:`_cut_error`, for
+    all groups at once (the per-plane path calls it with one group).
 
-    Returns ok (G,) bool and n_new (G, 3), spread, error, length (G,).
+    Parameters
+    ----------
+    pts, nrm : (T, 3) float
+    sel : (S,) int, indices into pts/nrm, group after group
+    gptr : (G + 1,) int
+    gclosed : (G,) bool
+    gn : (G, 3) float, the cutting plane normal of each group
+
+    Returns
+    -------
+    ok : (G,) bool, at least 3 points and a positive length
+    n_new : (G, 3) float
+    spread, error, length : (G,) float
+    centred : (G,) bool, the small-circle fit was used
     """
     G = len(gclosed)
     glen = np.diff(gptr)
@@ -861,7 +895,7 @@ def _fit_groups(pts, nrm, sel, gptr, gclosed, gn):
     err = np.zeros(G)
     length = np.zeros(G)
     if not ok.any() or not len(sel):
-        return ok, n_new, spread, err, length
+        return ok, n_new, spread, err, length, np.zeros(G, dtype=bool)
     gid = np.repeat(np.arange(G), glen)
     p = pts[sel]
     q = nrm[sel]
@@ -918,7 +952,7 @@ def _fit_groups(pts, nrm, sel, gptr, gclosed, gn):
     r = np.where(centred[gid], dots - mean[gid], dots)
     err[nz] = np.add.reduceat(wn2 * r * r, gptr[:-1][nz])
     length = wsum
-    return ok, n_new, spread, err, length
+    return ok, n_new, spread, err, length, centred
 
 
 def cut_and_fit_batch(pts, nrm, ptr, start, closed, N, dev_tol, jump_tol,
@@ -1027,7 +1061,7 @@ def cut_and_fit_batch(pts, nrm, ptr, start, closed, N, dev_tol, jump_tol,
     gptr = np.concatenate([[0], np.cumsum(glen)])
     gclosed = whole.copy()
     sel = node[ko]
-    a_ok, a_n, a_sp, a_err, a_len = _fit_groups(pts, nrm, sel, gptr, gclosed, n)
+    a_ok, a_n, a_sp, a_err, a_len, _ = _fit_groups(pts, nrm, sel, gptr, gclosed, n)
     # a loop cut only at creases is also fitted whole
     cut = (cl & ~whole) | ocut
     tw = np.flatnonzero(cl & cut & whole_ok)
@@ -1035,7 +1069,7 @@ def cut_and_fit_batch(pts, nrm, ptr, start, closed, N, dev_tol, jump_tol,
     if len(tw):
         bsel = node[_ranges(first[tw], k[tw])]
         bptr = np.concatenate([[0], np.cumsum(k[tw])])
-        b_ok, b_n, b_sp, b_err, b_len = _fit_groups(pts, nrm, bsel, bptr,
+        b_ok, b_n, b_sp, b_err, b_len, _ = _fit_groups(pts, nrm, bsel, bptr,
                                                     np.ones(len(tw), dtype=bool), n[tw])
         take = b_ok & (~a_ok[tw] | (b_err <= 3.0 * a_err[tw] + 1e-4))
         tt = tw[take]
@@ -1143,8 +1177,7 @@ def iterate_planes(index: SlicingIndex, P: np.ndarray, N0: np.ndarray, params: S
                         good = False
                     else:
                         good = True
-                        c_pts, c_nrm, c_closed, w, n_new, spread, _c, err = f
-                        length = float(w.sum())
+                        c_pts, c_nrm, c_closed, _w, n_new, spread, _c, err, length = f
                         npts = None
                 else:
                     good = ok_l[j] and cnt_l[j] >= params.min_points
