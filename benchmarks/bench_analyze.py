@@ -1,6 +1,12 @@
-"""Benchmark of the whole engine (issue 3), never a timed unit test.
+"""Benchmark of the whole engine (issues 3 and 10), never a timed unit test.
 
     .venv/bin/python benchmarks/bench_analyze.py
+    .venv/bin/python benchmarks/bench_analyze.py --stages [--root DIR] [MESH ...]
+
+``--stages`` prints one markdown row per mesh with the time of every engine stage (the
+per-stage breakdown of issue 10; default meshes: rocker-arm.obj, fandisk.obj and two parts of
+``real/``); ``--root DIR`` runs the engine of another checkout (e.g. an export of the previous
+commit) so that before and after are measured in the same run.
 
 1. ``analyze`` on rocker-arm.obj with 900 seeds, end to end, each stage's time
    (the paper: 1242 s for 889 PCS on a 21,804-vertex rocker arm, its Table 3);
@@ -21,7 +27,10 @@ import tracemalloc
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.dirname(HERE))
+if "--root" in sys.argv:  # the engine of another checkout (before/after in one run)
+    sys.path.insert(0, os.path.abspath(sys.argv[sys.argv.index("--root") + 1]))
+else:
+    sys.path.insert(0, os.path.dirname(HERE))
 SHARED = os.path.join(os.path.dirname(os.path.dirname(HERE)), "shared", "data", "meshes")
 
 from freecad_pcs.engine import meshprep  # noqa: E402
@@ -89,7 +98,46 @@ def _after_sections(model, secs):
     return res
 
 
+STAGE_MESHES = ("rocker-arm.obj", "fandisk.obj", "real/busted.STL", "real/1002_tray_bottom.STL")
+
+
+def stages(paths, seeds=900, label=""):
+    """One markdown row per mesh: faces, every stage's CPU seconds, CPU and wall totals.
+
+    Stage CPU times come from the progress callback (the CPU clock read whenever a new stage
+    starts): on the shared machine the wall clock of a stage mostly measures the other work.
+    """
+    from freecad_pcs.engine.pipeline import STAGES
+
+    print("| engine | mesh | faces (working) | " + " | ".join(STAGES)
+          + " | engine CPU s | engine wall s |")
+    print("|" + "---|" * (len(STAGES) + 5), flush=True)
+    for p in paths:
+        path = p if os.path.isabs(p) else os.path.join(SHARED, p)
+        marks = []
+
+        def progress(stage, _frac, _msg):
+            if not marks or marks[-1][0] != stage:
+                marks.append((stage, time.process_time()))
+
+        c = time.process_time()
+        res, model = analyze_mesh(path, AnalysisParams(n_seeds=seeds), progress=progress)
+        marks.append(("end", time.process_time()))
+        cpu = {a[0]: b[1] - a[1] for a, b in zip(marks[:-1], marks[1:])}
+        print(f"| {label} | {os.path.basename(path)} | {model.n_faces} | "
+              + " | ".join(f"{cpu.get(s, 0.0):.2f}" for s in STAGES)
+              + f" | {marks[-1][1] - c:.2f} | {res.timings['total']:.2f} |", flush=True)
+
+
 def main():
+    if "--stages" in sys.argv:
+        args = [a for a in sys.argv[1:] if a not in ("--stages", "--root")]
+        if "--root" in sys.argv:
+            args.remove(sys.argv[sys.argv.index("--root") + 1])
+        label = "root " + sys.argv[sys.argv.index("--root") + 1] if "--root" in sys.argv \
+            else "this checkout"
+        stages(args or STAGE_MESHES, label=label)
+        return 0
     path = os.path.join(SHARED, "rocker-arm.obj")
     if os.path.exists(path):
         whole(path)
