@@ -957,7 +957,24 @@ def _fit_groups(pts, nrm, sel, gptr, gclosed, gn):
 
 def cut_and_fit_batch(pts, nrm, ptr, start, closed, N, dev_tol, jump_tol,
                       crease_step=np.radians(3.0), crease_turn=np.radians(20.0)) -> _BatchFit:
-    """:func:`_cut_and_fit` (with :func:`_cut_chain`) for every chain of a batch at once."""
+    """:func:`_cut_and_fit` (with :func:`_cut_chain`) for every chain of a batch at once.
+
+    Parameters
+    ----------
+    pts, nrm, ptr, start, closed
+        The chains, as :func:`slice_batch` returns them.
+    N : (B, 3) float
+        The cutting plane normals.
+    dev_tol, jump_tol, crease_step, crease_turn : float
+        Radians, as in :func:`_cut_chain`.
+
+    Returns
+    -------
+    _BatchFit
+        Per plane: whether a section was fitted, its points (indices into ``pts``) in chain
+        order, closed flag, the fitted normal, spread, residual about the cutting plane and
+        length.
+    """
     B = len(start)
     lens = np.diff(ptr)
     ok = np.zeros(B, dtype=bool)
@@ -977,7 +994,7 @@ def cut_and_fit_batch(pts, nrm, ptr, start, closed, N, dev_tol, jump_tol,
     cid = np.repeat(np.arange(C), k)
     node = np.repeat(cp, k) + (np.arange(T) - np.repeat(np.cumsum(k) - k, k))
     q = node - cp[cid]  # position in the chain
-    P, R = pts[node], nrm[node]
+    R = nrm[node]
     kk = k[cid]
     clc = cl[cid]
     dev = np.arcsin(np.clip((R * n[cid]).sum(axis=1), -1.0, 1.0))
