@@ -146,10 +146,11 @@ class _BatchGrid:
         key = np.floor((cent - lo) / size).astype(np.int64)
         ck = key // group
         cdims = ck.max(axis=0) + 1
-        fdims = key.max(axis=0) + 1
         cflat = (ck[:, 0] * cdims[1] + ck[:, 1]) * cdims[2] + ck[:, 2]
-        fflat = (key[:, 0] * fdims[1] + key[:, 1]) * fdims[2] + key[:, 2]
-        order = np.lexsort((np.arange(len(f)), fflat, cflat))  # coarse, fine, face id
+        fine_in = key - ck * group  # position of the fine cell inside its coarse cell
+        fflat = cflat * group ** 3 + (fine_in[:, 0] * group + fine_in[:, 1]) * group \
+            + fine_in[:, 2]
+        order = np.argsort(fflat, kind="stable")  # coarse, fine, face id
         self.face = order  # slot -> face id
         cs, fs = cflat[order], fflat[order]
         newf = np.ones(len(order), dtype=bool)
@@ -161,8 +162,9 @@ class _BatchGrid:
         newc[1:] = fc[1:] != fc[:-1]
         cstart = np.flatnonzero(newc)
         self.coarse_ptr = np.append(cstart, len(fstart))  # coarse cell -> fine cells
-        tlo = tri[order].min(axis=1)
-        thi = tri[order].max(axis=1)
+        tri = tri[order]
+        tlo = tri.min(axis=1)
+        thi = tri.max(axis=1)
         flo = np.minimum.reduceat(tlo, fstart, axis=0)
         fhi = np.maximum.reduceat(thi, fstart, axis=0)
         pad = 1e-9 * max(float(np.linalg.norm(v.max(axis=0) - v.min(axis=0))), 1e-300)
@@ -173,7 +175,7 @@ class _BatchGrid:
         self.coarse_c = 0.5 * (clo + chi)
         self.coarse_h = 0.5 * (chi - clo) + pad
         self.fv = f[order]  # (m, 3) vertex ids in slot order
-        self.xyz = np.ascontiguousarray(tri[order].reshape(len(f), 9))
+        self.xyz = tri.reshape(len(f), 9)
         self.centroid = cent[order]
 
 
@@ -207,15 +209,14 @@ def slice_chain(index: SlicingIndex, p: np.ndarray, n: np.ndarray):
     faces = index.candidate_faces(p, n)
     if len(faces) == 0:
         return None
-    # signed distances of all vertices at once, then gathered per candidate face: cheaper than
-    # filtering by centroid first and gathering 3x3 coordinates.
-    # Measured from p, so the seed vertex (on every one of its planes) is at exactly 0 and
-    # always on the positive side, whatever the rounding of n; written out per coordinate as
-    # slice_batch computes it, so both give the same bits for vertices on the plane
-    v = index.vertices
-    dv = (v[:, 0] - p[0]) * n[0] + (v[:, 1] - p[1]) * n[1] + (v[:, 2] - p[2]) * n[2]
+    # signed distances of the candidate faces' vertices, measured from p, so the seed vertex
+    # (on every one of its planes) is at exactly 0 and always on the positive side, whatever
+    # the rounding of n; written out per coordinate as slice_batch computes them, so both give
+    # the same bits for vertices on the plane
     fv = index.faces[faces]
-    d = dv[fv]  # (m,3)
+    X = index.vertices[fv]  # (m, 3, 3)
+    d = ((X[:, :, 0] - p[0]) * n[0] + (X[:, :, 1] - p[1]) * n[1]
+         + (X[:, :, 2] - p[2]) * n[2])  # (m, 3)
     sg = d >= 0.0
     c01 = sg[:, 0] != sg[:, 1]
     c12 = sg[:, 1] != sg[:, 2]
