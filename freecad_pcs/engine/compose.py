@@ -183,11 +183,15 @@ def candidate_directions(normals, areas, extra=(), max_directions: int = 4,
         out.append({"d": d, "score": score_of(d), "source": src})
         return True
 
+    # the great circle's axis always gets a place: a cone's or a taper's walls make one angle
+    # with it, not a right angle, so the score (along / across) undervalues it
+    great = cands.pop()
     own = []
     for d, src in cands:
         add(own, d, src)
     own.sort(key=lambda o: -o["score"])
-    out = own[:max_directions]
+    out = own[:max(1, max_directions - 1)]
+    add(out, *great)
     added = 0
     for d, src in extra:
         if added >= max_extra:
@@ -986,8 +990,9 @@ def snap_features(feats: list[dict], size: float, rel_tol: float = 2e-5) -> dict
 def _shape_word(loops, role: str = "cut") -> str:
     prims = [lp.get("primitive") or {} for lp in loops]
     if prims and all(p.get("type") == "circle" for p in prims):
-        word = "hole" if role == "cut" else "boss"
-        return word + ("s" if len(prims) > 1 else "")
+        if role == "cut":
+            return "holes" if len(prims) > 1 else "hole"
+        return "bosses" if len(prims) > 1 else "boss"
     names = {p.get("name") for p in prims}
     if names == {"rectangle"}:
         return "rectangle"
