@@ -51,6 +51,11 @@ _Z = FreeCAD.Vector(0, 0, 1)
 #: A loop without primitive of more points than this is drawn as one B-spline, else as lines.
 POLYLINE_MAX_POINTS = 40
 
+#: A sketch with more geometry than this gets its joins only (coincident / tangent, in batches),
+#: no dimensions or completion: every solve costs the whole sketch, and a designer would not
+#: dimension a ring of 60 polyline holes one by one either.
+MAX_DIMENSIONED_GEOMETRY = 120
+
 #: Positions of geometry indices in the arguments of each constraint kind (for offsets).
 _GEO_ARGS = {
     "Coincident": (0, 2), "Tangent": (0, 2), "PointOnObject": (0, 2),
@@ -485,6 +490,8 @@ def _draw(sk, plan: _Plan, size: float, constrain: bool, complete: bool = False)
         prefix = "Center" if plan.name == "circle" else None
         fixed = [((prefix + f[0]) if prefix and f[0] else None, *f[1:])
                  for f in _fixed_point_constraints(geo, pos, point, size)]
+    if len(sk.Geometry) > MAX_DIMENSIONED_GEOMETRY:
+        return plan.name
     extra = _completion(plan, offset, size) if complete else []
     dropped = _try_many(sk, plan.dims + fixed, before, size)
     _try_many(sk, extra, before, size)

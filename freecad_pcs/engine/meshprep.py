@@ -466,8 +466,32 @@ def principal_directions(v, f, vn, varea, rings: int = 3):
 # ----------------------------------------------------------------------------- entry points
 
 
+#: The default refinement stops growing the working mesh past about this many faces: a CAD
+#: export's long flat triangles (ADIS16480: 7,436 faces became 416,796 at diag / 60) are split
+#: to a longer target instead, so preparation and sections cost what the part needs.
+MAX_REFINED_FACES = 60_000
+
+
+def _bounded_target(v, f, edges, el, target: float, cap: int) -> float:
+    """The refinement target edge length, raised until the estimated face count is <= cap.
+
+    Estimate: a face whose longest edge is L becomes about ceil(L / target)^2 faces.
+    """
+    if cap is None or cap <= 0:
+        return target
+    tri = v[f]
+    longest = np.max(np.linalg.norm(tri - np.roll(tri, -1, axis=1), axis=2), axis=1)
+    for _ in range(40):
+        est = float(np.sum(np.ceil(longest / target) ** 2))
+        if est <= max(cap, len(f)):
+            break
+        target *= 1.15
+    return target
+
+
 def prepare_arrays(vertices, faces, *, path: str = "", max_edge: float | None = None,
-                   refine: bool = True, rings: int = 3, name: str | None = None) -> MeshModel:
+                   refine: bool = True, rings: int = 3, name: str | None = None,
+                   max_refined_faces: int = MAX_REFINED_FACES) -> MeshModel:
     """Validate, clean, orient and refine raw arrays into a :class:`MeshModel`.
 
     Parameters
@@ -475,9 +499,12 @@ def prepare_arrays(vertices, faces, *, path: str = "", max_edge: float | None = 
     vertices : (n, 3) float
     faces : (m, 3) int
     max_edge : float, optional
-        Target maximum edge length for refinement. Default: ``bbox_diagonal / 60``. Only edges
+        Target maximum edge length for refinement. Default: ``bbox_diagonal / 60``, raised as
+        far as needed to keep the working mesh near ``max_refined_faces``. Only edges
         longer than that are split (conforming), so dense scans are barely touched while the
         long thin triangles of a CAD export get interpolated normals that mean something.
+    max_refined_faces : int
+        See :data:`MAX_REFINED_FACES`; 0 for no bound (only with the default ``max_edge``).
     refine : bool
         Set False to skip refinement entirely.
     rings : int
@@ -499,6 +526,8 @@ def prepare_arrays(vertices, faces, *, path: str = "", max_edge: float | None = 
         edges, _, _, _ = edge_topology(f, len(v))
         el = np.linalg.norm(v[edges[:, 1]] - v[edges[:, 0]], axis=1)
         target = max_edge if max_edge is not None else diag / 60.0
+        if max_edge is None:
+            target = _bounded_target(v, f, edges, el, target, max_refined_faces)
         if el.max() > target:
             v, f, fmap_local = refine_long_edges(v, f, target)
             fmap = fmap[fmap_local]
