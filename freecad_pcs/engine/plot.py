@@ -51,6 +51,23 @@ def _mesh_collection(vertices, faces, max_faces=12000, light=(0.3, -0.5, 0.8), a
     return Poly3DCollection(tri, facecolors=col, edgecolors="none", linewidths=0)
 
 
+def _split_big_triangles(v, f, max_edge: float, max_faces: int = 12000):
+    """Triangles cut in four until their edges are shorter than ``max_edge`` (matplotlib's
+    painter's sort draws a CAD tessellation's long triangles in the wrong order)."""
+    tri = np.asarray(v, dtype=float)[np.asarray(f, dtype=np.int64)]
+    while len(tri) and len(tri) * 4 <= max_faces:
+        edge = np.linalg.norm(tri - np.roll(tri, -1, axis=1), axis=2).max(axis=1)
+        big = edge > max_edge
+        if not big.any():
+            break
+        t = tri[big]
+        m01, m12, m20 = (t[:, 0] + t[:, 1]) / 2, (t[:, 1] + t[:, 2]) / 2, (t[:, 2] + t[:, 0]) / 2
+        new = np.concatenate([np.stack([t[:, 0], m01, m20], 1), np.stack([m01, t[:, 1], m12], 1),
+                              np.stack([m20, m12, t[:, 2]], 1), np.stack([m01, m12, m20], 1)])
+        tri = np.concatenate([tri[~big], new])
+    return tri.reshape(-1, 3), np.arange(3 * len(tri)).reshape(-1, 3)
+
+
 def plot_comparison(mesh_v, mesh_f, model_v, model_f, path, unexplained_faces=(), title="",
                     views=((22, -60), (22, 120)), dpi=100):
     """The mesh (grey, unexplained faces red) above the built model (blue), same views; PNG."""
@@ -67,6 +84,7 @@ def plot_comparison(mesh_v, mesh_f, model_v, model_f, path, unexplained_faces=()
     if len(bad):
         face_rgb[bad] = (0.9, 0.15, 0.1)
     fig = plt.figure(figsize=(5.2 * len(views), 10.0), dpi=dpi)
+    model_v, model_f = _split_big_triangles(model_v, model_f, 0.04 * 2 * half)
     rows = ((mv, mesh_f, dict(face_rgb=face_rgb, alpha=1.0), "mesh (red: not explained)"),
             (model_v, model_f, dict(rgb=(0.45, 0.65, 1.0), alpha=1.0), "model"))
     for r, (v, f, style, label) in enumerate(rows):
