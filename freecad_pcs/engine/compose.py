@@ -218,15 +218,18 @@ def _robust_mean_axis(n, a):
     return vecs[:, -1]
 
 
+#: A direction within this angle of a world axis is that axis (design intent: a PCS set's
+#: direction of a tee's branch came 0.012 degrees off z).
+AXIS_SNAP_DEG = 0.25
+
+
 def _canonical_sign(d):
     k = int(np.argmax(np.abs(d)))
     d = d if d[k] > 0 else -d
-    # snap to a world axis when within 1e-6
-    for ax in range(3):
-        if abs(abs(d[ax]) - 1) < 1e-9:
-            e = np.zeros(3)
-            e[ax] = 1.0
-            return e
+    if d[k] >= np.cos(np.radians(AXIS_SNAP_DEG)):
+        e = np.zeros(3)
+        e[k] = 1.0
+        return e
     return d
 
 
@@ -319,8 +322,9 @@ def simplify_loop(p, tol: float) -> np.ndarray:
 class _Direction:
     """Slices and layers of one body along one direction."""
 
-    def __init__(self, index, d, body, params: ComposeParams):
+    def __init__(self, index, d, body, params: ComposeParams, evidence: str = ""):
         self.index = index
+        self.evidence = evidence
         self.e1, self.e2, self.d = frame_of(d)
         self.body = body
         self.params = params
@@ -426,7 +430,10 @@ class _Direction:
             outline_fill.append(self.frame.filled(outer))
         seen = set()
         for j, (t0, t1, loops, depth, ras) in enumerate(layers):
-            src = f"slice along ({self.d[0]:.3g}, {self.d[1]:.3g}, {self.d[2]:.3g})"
+            # the direction's own evidence goes with it ("normals, set 2"): the Choose sets
+            # panel credits a set with the gain of the features its direction gave
+            src = (f"slice along ({self.d[0]:.3g}, {self.d[1]:.3g}, {self.d[2]:.3g}) "
+                   f"from {self.evidence}")
             out.append(Candidate("extrude", "add", "layer", self.index, t0, t1, loops, ras,
                                  self.inside(t0, t1, ras), src))
             for q, k in zip(loops, depth):
@@ -562,7 +569,7 @@ class _Direction:
         r = np.linalg.norm(rel - z[:, None] * self.d, axis=1)
         idx = np.flatnonzero(ras.contains(np.stack([r, z], axis=1)))
         cand = Candidate("revolve", "add", "revolution", self.index, self.tmin, self.tmax, half,
-                         ras, idx, "concentric circles")
+                         ras, idx, f"concentric circles about an axis from {self.evidence}")
         cand.axis_point = axis_point
         return cand
 
@@ -766,7 +773,7 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
         dir_objs = []
         for k, dd in enumerate(dirs):
             check()
-            D = _Direction(k, dd["d"], body, params)
+            D = _Direction(k, dd["d"], body, params, dd["source"])
             D.build_layers()
             dir_objs.append(D)
             cands += D.candidates()
