@@ -56,6 +56,22 @@ POLYLINE_MAX_POINTS = 40
 #: dimension a ring of 60 polyline holes one by one either.
 MAX_DIMENSIONED_GEOMETRY = 120
 
+#: Most solver runs one sketch may spend on trying dimensions and completion constraints (each
+#: run costs the whole sketch); past it the rest are left out, the joins are always tried.
+MAX_SOLVES_PER_SKETCH = 300
+
+_SOLVES: dict = {}
+
+
+def _spend(sk) -> bool:
+    """Count one solver run against ``sk``'s budget; False once it is used up."""
+    key = (sk.Document.Name if sk.Document else "", sk.Name)
+    left = _SOLVES.get(key, MAX_SOLVES_PER_SKETCH)
+    _SOLVES[key] = left - 1
+    if len(_SOLVES) > 2000:
+        _SOLVES.clear()
+    return left > 0
+
 #: Positions of geometry indices in the arguments of each constraint kind (for offsets).
 _GEO_ARGS = {
     "Coincident": (0, 2), "Tangent": (0, 2), "PointOnObject": (0, 2),
@@ -408,6 +424,8 @@ def _try_many(sk, entries, before, size) -> list:
     per constraint). Return the entries left out."""
     if not entries:
         return []
+    if not _spend(sk):
+        return list(entries)
     if len(entries) == 1:
         return [] if _try(sk, entries[0], before, size) else list(entries)
     first = len(sk.Constraints)
