@@ -48,7 +48,10 @@ SOLVER_TOLERANCE = 0.01
 
 _Z = FreeCAD.Vector(0, 0, 1)
 
-#: A loop without primitive of more points than this is drawn as one B-spline, else as lines.
+#: A loop without primitive of at most this many points gets joins, lengths and coordinates;
+#: a longer one is drawn as lines each fixed by a ``Block`` constraint (rigid, one solve).
+#: Lines, not a B-spline: measured on the counter mesh's 200-400 point loops, an interpolating
+#: or approximating B-spline left the loop (area off up to 6x) and each Pad took > 30 s to fuse.
 POLYLINE_MAX_POINTS = 40
 
 #: Positions of geometry indices in the arguments of each constraint kind (for offsets).
@@ -156,6 +159,8 @@ def add_loop(sk, loop: dict, constrain: bool = True, complete: bool = True,
         p = geometry.dedupe(geometry.as_array(pts, 2), closed=True) if len(pts) else []
         if 3 <= len(p) <= POLYLINE_MAX_POINTS:
             return _draw(sk, _polyline_plan(p, size), size, constrain, complete)
+        if len(p) >= 3:
+            return _draw_long_polyline(sk, p, constrain, complete)
         return fill_sketch(sk, {**profile, "primitive": None}, constrain, complete)
     if prim.get("type") == "circle" and circles is not None:
         try:
@@ -171,6 +176,31 @@ def add_loop(sk, loop: dict, constrain: bool = True, complete: bool = True,
         circles.append((len(sk.Geometry), r))
         return _draw(sk, plan, size, constrain, complete)
     return fill_sketch(sk, profile, constrain, complete)
+
+
+def _draw_long_polyline(sk, p: np.ndarray, constrain: bool, complete: bool) -> str:
+    """Lines through the closed polyline ``p`` ((n, 2)); ``Block`` each (or join them)."""
+    n = len(p)
+    first = len(sk.Geometry)
+    sk.addGeometry([Part.LineSegment(vec(p[i]), vec(p[(i + 1) % n])) for i in range(n)], False)
+    if not constrain:
+        return "polyline"
+    n_before = len(sk.Constraints)
+    if complete:  # blocked lines: their shared ends need no coincidence (it would be redundant)
+        cons = [Sketcher.Constraint("Block", first + i) for i in range(n)]
+    else:
+        cons = [Sketcher.Constraint("Coincident", first + i, 2, first + (i + 1) % n, 1)
+                for i in range(n)]
+    sk.addConstraint(cons)
+    if sk.solve() != 0:
+        FreeCAD.Console.PrintWarning(
+            f"{sk.Label}: the solver rejected the constraints of a {n}-line polyline; "
+            "keeping it unconstrained\n")
+        for i in reversed(range(n_before, len(sk.Constraints))):
+            sk.delConstraint(i)
+        sk.solve()
+        return "polyline+free"
+    return "polyline"
 
 
 def sketch_status(sk) -> dict:

@@ -389,19 +389,22 @@ class TestRevolve(ModelCase):
 
 
 class TestOther(ModelCase):
-    def test_bspline_loop_and_two_bodies(self):
-        t = np.arange(72) * 2 * np.pi / 72
+    def test_long_polyline_and_two_bodies(self):
+        n = 72
+        t = np.arange(n) * 2 * np.pi / n
         ellipse = np.column_stack([20 * np.cos(t), 10 * np.sin(t)])
         first = [extrude(0, "Pad ellipse", "add", plane(), [poly_loop(ellipse)], 5.0)]
         second = [extrude(0, "Pad block", "add", plane((100, 0, 0)), [rect_loop(0, 0, 4, 3)],
                           2.0)]
         out = body.build_model(self.doc, model_of(first, second), name="Part")
         self.assertEqual([b.Label for b in out["bodies"]], ["Part 0", "Part 1"])
-        self.assertEqual(out["features"][0]["drawn"], ["bspline-interpolated"])
+        self.assertEqual(out["features"][0]["drawn"], ["polyline"])  # lines, each blocked
+        sk = out["features"][0]["sketch"]
+        self.assertEqual(len(sk.Geometry), n)
+        self.assertEqual({c.Type for c in sk.Constraints}, {"Block"})
         self.assertTrue(all(f["fully_constrained"] for f in out["features"]))
-        v = out["bodies"][0].Shape.Volume
-        # OCC integrates the volume of B-spline faces only to about 1 %
-        self.assertLess(abs(v - math.pi * 20 * 10 * 5) / v, 0.01)
+        polygon_area = n / 2 * 20 * 10 * math.sin(2 * math.pi / n)
+        self.assertVolume(out["bodies"][0].Shape, polygon_area * 5)
         self.assertEqual(len(out["shape"].Solids), 2)
 
     def test_fully_constrained_share(self):
