@@ -397,14 +397,19 @@ def _endpoints(sk) -> np.ndarray:
     return np.array([(p.x, p.y) for p in pts], dtype=np.float64).reshape(-1, 2)
 
 
-def _try(sk, entry, before, size) -> bool:
-    """Add one constraint; keep it if the sketch still solves without moving. Return kept."""
+def _try(sk, entry, before, size, record: list | None = None) -> bool:
+    """Add one constraint; keep it if the sketch still solves without moving. Return kept.
+
+    A kept ``entry`` is appended to ``record`` when given.
+    """
     name, kind, args = entry[0], entry[1], entry[2:]
     index = sk.addConstraint(Sketcher.Constraint(kind, *args))
     status = sk.solve()
     if status == 0 and _shift(sk, before) <= SOLVER_TOLERANCE * size:
         if name:
             sk.renameConstraint(index, _unique_name(sk, name))
+        if record is not None:
+            record.append(entry)
         return True
     sk.delConstraint(index)
     sk.solve()
@@ -430,6 +435,55 @@ def _shift(sk, before) -> float:
 
 
 def _draw(sk, plan: _Plan, size: float, constrain: bool, complete: bool = False) -> str:
+    """Add the plan's geometry after what ``sk`` holds, with the constraints the solver accepts.
+
+    The first loop of a sketch is constrained in place (:func:`_draw_here`). A further loop is
+    constrained alone in a scratch sketch (every trial solve then sees only that loop, not the
+    whole sketch: an 18-loop sketch took 78 s in place) and the kept constraints are added to
+    ``sk`` in one go, shifted by the index offset; if ``sk`` then does not solve unmoved, the
+    loop is constrained in place after all.
+    """
+    offset = len(sk.Geometry)
+    doc = getattr(sk, "Document", None)
+    if not constrain or offset == 0 or doc is None:
+        return _draw_here(sk, plan, size, constrain, complete)
+    equal_to, plan.equal_to = plan.equal_to, None
+    record: list = []
+    scratch = doc.addObject("Sketcher::SketchObject", "PcsScratch")
+    try:
+        drawn = _draw_here(scratch, plan, size, constrain, complete, record)
+    finally:
+        doc.removeObject(scratch.Name)
+    entries = []
+    for e in record:
+        if equal_to is not None and e[1] == "Radius" and plan.name == "circle":
+            entries.append((None, "Equal", equal_to, offset + e[2]))
+        else:
+            entries.append((e[0], *_shifted(e[1:], offset)))
+    n_geo, n_con = len(sk.Geometry), len(sk.Constraints)
+    for g in plan.geometry:
+        sk.addGeometry(g, False)
+    before = _endpoints(sk)
+    if entries:
+        sk.addConstraint([Sketcher.Constraint(e[1], *e[2:]) for e in entries])
+    if sk.solve() == 0 and _shift(sk, before) <= SOLVER_TOLERANCE * size:
+        for k, e in enumerate(entries):
+            if e[0]:
+                sk.renameConstraint(n_con + k, _unique_name(sk, e[0]))
+        return drawn
+    FreeCAD.Console.PrintLog(f"{sk.Label}: a loop's constraints did not carry over; "
+                             "constraining it in place\n")
+    for k in reversed(range(n_con, len(sk.Constraints))):
+        sk.delConstraint(k)
+    for k in reversed(range(n_geo, len(sk.Geometry))):
+        sk.delGeometry(k)
+    sk.solve()
+    plan.equal_to = equal_to
+    return _draw_here(sk, plan, size, constrain, complete)
+
+
+def _draw_here(sk, plan: _Plan, size: float, constrain: bool, complete: bool = False,
+               record: list | None = None) -> str:
     """Add the plan's geometry and, one by one, the constraints the solver accepts.
 
     The geometry goes after what the sketch already holds (the plan's indices are shifted).
@@ -452,9 +506,9 @@ def _draw(sk, plan: _Plan, size: float, constrain: bool, complete: bool = False)
     before = _endpoints(sk)
     joined = True
     for primary, fallback in plan.joins:
-        if primary is not None and _try(sk, (None, *primary), before, size):
+        if primary is not None and _try(sk, (None, *primary), before, size, record):
             continue
-        joined &= _try(sk, (None, *fallback), before, size)
+        joined &= _try(sk, (None, *fallback), before, size, record)
     if not joined:
         FreeCAD.Console.PrintWarning(
             f"{sk.Label}: the solver rejected the joins of the {plan.name}; "
@@ -462,6 +516,8 @@ def _draw(sk, plan: _Plan, size: float, constrain: bool, complete: bool = False)
         for i in reversed(range(n_before, len(sk.Constraints))):
             sk.delConstraint(i)
         sk.solve()
+        if record is not None:
+            record.clear()
         return plan.name + "+free"
     fixed = []
     if plan.fixed is not None:
@@ -470,9 +526,9 @@ def _draw(sk, plan: _Plan, size: float, constrain: bool, complete: bool = False)
         fixed = [((prefix + f[0]) if prefix and f[0] else None, *f[1:])
                  for f in _fixed_point_constraints(geo, pos, point, size)]
     extra = _completion(plan, offset, size) if complete else []
-    dropped = [e for e in plan.dims + fixed if not _try(sk, e, before, size)]
+    dropped = [e for e in plan.dims + fixed if not _try(sk, e, before, size, record)]
     for e in extra:
-        _try(sk, e, before, size)
+        _try(sk, e, before, size, record)
     if dropped:
         FreeCAD.Console.PrintLog(
             f"{sk.Label}: {len(dropped)} redundant or conflicting constraints left out: "
