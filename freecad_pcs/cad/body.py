@@ -457,9 +457,9 @@ def _build_body(doc, label, entries):
             continue
         volume = _try_body_feature(doc, body, feature, loops, entry, volume, tip)
         if not entry["ok"] and "solids" in (entry["error"] or "") and len(loops) > 1:
-            # a Body holds one solid: keep the largest outline with its holes
-            keep = largest_group(loops)
-            if len(keep) < len(loops):
+            # a Body holds one solid: keep the outlines (with their holes) that touch it
+            keep = _touching_loops(feature, loops, body.Shape if tip is not None else None)
+            if keep and len(keep) < len(loops):
                 left = [k for k in range(len(loops)) if k not in keep]
                 first_error = entry["error"]
                 entry.update(error=None, drawn=[], solve=None, fully_constrained=None)
@@ -493,23 +493,66 @@ def _inside(point, poly: np.ndarray) -> bool:
     return bool(np.count_nonzero(straddle & (xs > x)) % 2)
 
 
-def largest_group(loops: list[dict]) -> list[int]:
-    """Indices of the largest outer loop and of the holes directly inside it.
+def loop_groups(loops: list[dict]) -> list[list[int]]:
+    """Loops as faces: ``[[outline, its holes...], ...]``, the largest outline first.
 
-    Loops are nested by the even-odd rule (checked, non-crossing loops): the outer loop is
-    the largest of those inside no other loop; its holes are the loops inside it and inside
-    no other loop that is inside it.
+    Loops are nested by the even-odd rule (checked, non-crossing loops): a loop inside an even
+    number of others is an outline, and its holes are the loops directly inside it.
     """
     outlines = [loop_outline(lp) for lp in loops]
     areas = [abs(signed_area(p)) for p in outlines]
-    inside = [[j for j in range(len(loops)) if j != i and areas[j] > areas[i]
-               and _inside(outlines[i][0], outlines[j])] for i in range(len(loops))]
-    outers = [i for i in range(len(loops)) if not inside[i]]
-    if not outers:
-        return list(range(len(loops)))
-    top = max(outers, key=lambda i: areas[i])
-    holes = [i for i in range(len(loops)) if inside[i] == [top]]
-    return [top] + holes
+    n = len(loops)
+    inside = [{j for j in range(n) if j != i and areas[j] > areas[i]
+               and _inside(outlines[i][0], outlines[j])} for i in range(n)]
+    parent = [max(inside[i], key=lambda j: len(inside[j])) if inside[i] else None
+              for i in range(n)]
+    groups = [[i] + [k for k in range(n) if parent[k] == i]
+              for i in range(n) if len(inside[i]) % 2 == 0]
+    return sorted(groups, key=lambda g: -areas[g[0]])
+
+
+def largest_group(loops: list[dict]) -> list[int]:
+    """Indices of the largest outline and of its holes (see :func:`loop_groups`)."""
+    groups = loop_groups(loops)
+    return groups[0] if groups else list(range(len(loops)))
+
+
+def _touching_loops(feature: dict, loops: list[dict], solid) -> list[int]:
+    """Indices of the loops whose faces' solid touches ``solid`` (the largest face if None).
+
+    Each outline is extruded (or revolved) by itself with Part and kept when its distance to
+    ``solid`` is within 1e-7 of the feature's size: a separate piece would make the Body hold
+    two solids.
+    """
+    groups = loop_groups(loops)
+    if not groups:
+        return []
+    if solid is None or solid.isNull() or not solid.Solids:
+        return sorted(groups[0])
+    pl = geometry.plane_placement(feature["plane"])
+    origin, _, ydir, normal = geometry.plane_frame(feature["plane"])
+    keep = []
+    size = 0.0
+    pieces = []
+    for g in groups:
+        p = loop_outline(loops[g[0]])
+        size = max(size, float(np.linalg.norm(np.ptp(p, axis=0))))
+        wire = Part.makePolygon([geometry.vec(q) for q in p] + [geometry.vec(p[0])])
+        face = Part.Face(wire)
+        face.Placement = pl
+        if feature["type"] == "extrude":
+            piece = face.extrude(geometry.vec(normal * float(feature["length"])))
+        else:
+            piece = face.revolve(geometry.vec(origin), geometry.vec(ydir),
+                                 float(feature.get("angle", 360.0)))
+        pieces.append((g, piece))
+    for g, piece in pieces:
+        try:
+            if piece.distToShape(solid)[0] <= 1e-7 * size:
+                keep.extend(g)
+        except (RuntimeError, Part.OCCError):
+            continue
+    return sorted(keep)
 
 
 # -- mode "part" ----------------------------------------------------------------------------

@@ -462,6 +462,16 @@ class TestOther(ModelCase):
                         base["warnings"])
         self.assertEqual(base["drawn"], ["rectangle", "rectangle"])
         self.assertVolume(out["shape"], (2500 - 900) * 2 + math.pi * 9 * 4)
+        # later: of three bosses on the plate's top, the one off the plate is left out
+        bosses = [circle_loop((10, 40), 3), circle_loop((200, 200), 3), circle_loop((45, 45), 2)]
+        out = self.build([extrude(0, "Pad base", "add", plane(), loops[:2], 2.0),
+                          extrude(1, "Pad bosses", "add", plane((0, 0, 2)), bosses, 4.0)],
+                         fresh=True)
+        f = out["features"][1]
+        self.assertTrue(f["ok"], f["error"])
+        self.assertEqual(f["drawn"], ["circle", "circle"])
+        self.assertTrue(any("left out loops [1]" in w for w in f["warnings"]), f["warnings"])
+        self.assertVolume(out["shape"], (2500 - 900) * 2 + math.pi * (9 + 4) * 4)
         # the Part workbench keeps every solid (the island and the far square too)
         out = self.build([extrude(0, "Pad base", "add", plane(), loops, 2.0)], mode="part",
                          fresh=True)
