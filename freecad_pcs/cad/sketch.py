@@ -175,7 +175,15 @@ def add_loop(sk, loop: dict, constrain: bool = True, complete: bool = True,
             plan.equal_to = same[0]
         circles.append((len(sk.Geometry), r))
         return _draw(sk, plan, size, constrain, complete)
-    return fill_sketch(sk, profile, constrain, complete)
+    n_geo = len(sk.Geometry)
+    drawn = fill_sketch(sk, profile, constrain, complete)
+    if drawn.endswith("+free") and len(pts) >= 3:
+        # the solver would not join the primitive's segments: its wire would stay open
+        for k in reversed(range(n_geo, len(sk.Geometry))):
+            sk.delGeometry(k)
+        sk.solve()
+        return add_loop(sk, {"points2d": pts, "primitive": None}, constrain, complete)
+    return drawn
 
 
 def _draw_long_polyline(sk, p: np.ndarray, constrain: bool, complete: bool) -> str:
@@ -450,6 +458,7 @@ def _draw(sk, plan: _Plan, size: float, constrain: bool, complete: bool = False)
     equal_to, plan.equal_to = plan.equal_to, None
     record: list = []
     scratch = doc.addObject("Sketcher::SketchObject", "PcsScratch")
+    scratch.Label = f"{sk.Label} (scratch)"
     try:
         drawn = _draw_here(scratch, plan, size, constrain, complete, record)
     finally:

@@ -478,6 +478,22 @@ class TestOther(ModelCase):
         self.assertTrue(out["features"][0]["ok"])
         self.assertVolume(out["shape"], (2500 - 900 + 100 + 100) * 2)
 
+    def test_unjoinable_primitive_falls_back_to_its_points(self):
+        # a "polygon" whose segments leave 4 % gaps: the solver refuses to close them, so the
+        # loop is drawn through its points instead of as an open wire
+        segs = [{"type": "line", "start": [0, 0], "end": [10, 0]},
+                {"type": "line", "start": [10, 0.4], "end": [10, 10]},
+                {"type": "line", "start": [10, 10], "end": [0, 10]},
+                {"type": "line", "start": [0, 10], "end": [0, 0]}]
+        loop = {"points2d": [[0, 0], [10, 0], [10, 10], [0, 10]],
+                "primitive": {"type": "polygon", "segments": segs, "name": "polygon"}}
+        out = self.build([extrude(0, "Pad base", "add", plane(), [loop], 2.0)])
+        f = out["features"][0]
+        self.assertTrue(f["ok"], f["error"])
+        self.assertEqual(f["drawn"], ["polyline"])
+        self.assertTrue(f["fully_constrained"])
+        self.assertVolume(out["shape"], 200.0)
+
     def test_bad_model(self):
         with self.assertRaises(ValueError):
             body.build_model(self.doc, {"bodies": None})
