@@ -314,16 +314,20 @@ def make_feature_sketch(doc, feature: dict, loops: list[dict], container=None,
         sk = container.newObject("Sketcher::SketchObject", "Sketch")
     else:
         sk = doc.addObject("Sketcher::SketchObject", "Sketch")
-    sk.Label = f"Sketch {name}"
-    sk.Placement = geometry.plane_placement(feature["plane"])
-    drawn, circles = [], []
-    for loop in loops:
-        drawn.append(sketch.add_loop(sk, loop, complete=complete, circles=circles))
-    info = {"drawn": drawn, **sketch.sketch_status(sk)}
-    sk.addProperty("App::PropertyString", "PcsProfile", "PCS",
-                   "What the loops were drawn as (freecad-pcs)")
-    sk.PcsProfile = ", ".join(drawn)
-    sk.setEditorMode("PcsProfile", 1)
+    try:
+        sk.Label = f"Sketch {name}"
+        sk.Placement = geometry.plane_placement(feature["plane"])
+        drawn, circles = [], []
+        for loop in loops:
+            drawn.append(sketch.add_loop(sk, loop, complete=complete, circles=circles))
+        info = {"drawn": drawn, **sketch.sketch_status(sk)}
+        sk.addProperty("App::PropertyString", "PcsProfile", "PCS",
+                       "What the loops were drawn as (freecad-pcs)")
+        sk.PcsProfile = ", ".join(drawn)
+        sk.setEditorMode("PcsProfile", 1)
+    except BaseException:
+        _remove(doc, [sk], container)
+        raise
     return sk, info
 
 

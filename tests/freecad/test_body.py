@@ -494,6 +494,24 @@ class TestOther(ModelCase):
         self.assertTrue(f["fully_constrained"])
         self.assertVolume(out["shape"], 200.0)
 
+    def test_drawing_error_leaves_nothing_behind(self):
+        from freecad_pcs.cad import sketch
+
+        saved = sketch.add_loop
+
+        def broken(*args, **kwargs):
+            raise RuntimeError("OCC refused")
+
+        sketch.add_loop = broken
+        try:
+            out = self.build(plate_features())
+        finally:
+            sketch.add_loop = saved
+        self.assertEqual([f["ok"] for f in out["features"]], [False, False])
+        self.assertIn("OCC refused", out["features"][0]["error"])
+        self.assertEqual([o.TypeId for o in self.doc.Objects
+                          if o.TypeId.startswith(("Sketcher", "PartDesign::P"))], [])
+
     def test_bad_model(self):
         with self.assertRaises(ValueError):
             body.build_model(self.doc, {"bodies": None})
