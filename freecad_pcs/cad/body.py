@@ -24,7 +24,10 @@ least 3 distinct points, an area, no self-intersection, not crossing or repeatin
 of the feature, revolve loops in ``u >= 0``) and left out with a warning; after each
 feature's recompute the solid must be valid, one solid, and have grown (add) or shrunk (cut).
 A feature that fails is removed again with its sketch, and the Body's Tip stays on the last
-good feature. Every tolerance is relative to the loop's or feature's size (metres or mm).
+good feature. A Body holds one solid: a Pad whose loops would add separate pieces is rebuilt
+from the outlines (with their holes) that touch the Body (the largest alone for a first
+feature), the others reported in the feature's ``warnings``; the Part mode keeps them all.
+Every tolerance is relative to the loop's or feature's size (metres or mm).
 
 Redesign handles: the sketches' named constraints (``Radius``, ``Width``, ``Height``, see
 :mod:`freecad_pcs.cad.sketch`) and the features' ``Length`` / ``Angle``.
