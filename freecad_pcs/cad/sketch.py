@@ -48,7 +48,10 @@ SOLVER_TOLERANCE = 0.01
 
 _Z = FreeCAD.Vector(0, 0, 1)
 
-#: A loop without primitive of more points than this is drawn as one B-spline, else as lines.
+#: A loop without primitive of at most this many points gets joins, lengths and coordinates;
+#: a longer one is drawn as lines each fixed by a ``Block`` constraint (rigid, one solve).
+#: Lines, not a B-spline: measured on the counter mesh's 200-400 point loops, an interpolating
+#: or approximating B-spline left the loop (area off up to 6x) and each Pad took > 30 s to fuse.
 POLYLINE_MAX_POINTS = 40
 
 #: A sketch with more geometry than this gets its joins only (coincident / tangent, in batches),
@@ -177,6 +180,8 @@ def add_loop(sk, loop: dict, constrain: bool = True, complete: bool = True,
         p = geometry.dedupe(geometry.as_array(pts, 2), closed=True) if len(pts) else []
         if 3 <= len(p) <= POLYLINE_MAX_POINTS:
             return _draw(sk, _polyline_plan(p, size), size, constrain, complete)
+        if len(p) >= 3:
+            return _draw_long_polyline(sk, p, constrain, complete)
         return fill_sketch(sk, {**profile, "primitive": None}, constrain, complete)
     if prim.get("type") == "circle" and circles is not None:
         try:
@@ -191,7 +196,40 @@ def add_loop(sk, loop: dict, constrain: bool = True, complete: bool = True,
             plan.equal_to = same[0]
         circles.append((len(sk.Geometry), r))
         return _draw(sk, plan, size, constrain, complete)
-    return fill_sketch(sk, profile, constrain, complete)
+    n_geo = len(sk.Geometry)
+    drawn = fill_sketch(sk, profile, constrain, complete)
+    if drawn.endswith("+free") and len(pts) >= 3:
+        # the solver would not join the primitive's segments: its wire would stay open
+        for k in reversed(range(n_geo, len(sk.Geometry))):
+            sk.delGeometry(k)
+        sk.solve()
+        return add_loop(sk, {"points2d": pts, "primitive": None}, constrain, complete)
+    return drawn
+
+
+def _draw_long_polyline(sk, p: np.ndarray, constrain: bool, complete: bool) -> str:
+    """Lines through the closed polyline ``p`` ((n, 2)); ``Block`` each (or join them)."""
+    n = len(p)
+    first = len(sk.Geometry)
+    sk.addGeometry([Part.LineSegment(vec(p[i]), vec(p[(i + 1) % n])) for i in range(n)], False)
+    if not constrain:
+        return "polyline"
+    n_before = len(sk.Constraints)
+    if complete:  # blocked lines: their shared ends need no coincidence (it would be redundant)
+        cons = [Sketcher.Constraint("Block", first + i) for i in range(n)]
+    else:
+        cons = [Sketcher.Constraint("Coincident", first + i, 2, first + (i + 1) % n, 1)
+                for i in range(n)]
+    sk.addConstraint(cons)
+    if sk.solve() != 0:
+        FreeCAD.Console.PrintWarning(
+            f"{sk.Label}: the solver rejected the constraints of a {n}-line polyline; "
+            "keeping it unconstrained\n")
+        for i in reversed(range(n_before, len(sk.Constraints))):
+            sk.delConstraint(i)
+        sk.solve()
+        return "polyline+free"
+    return "polyline"
 
 
 def sketch_status(sk) -> dict:
@@ -388,29 +426,36 @@ def _endpoints(sk) -> np.ndarray:
     return np.array([(p.x, p.y) for p in pts], dtype=np.float64).reshape(-1, 2)
 
 
-def _try(sk, entry, before, size) -> bool:
-    """Add one constraint; keep it if the sketch still solves without moving. Return kept."""
+def _try(sk, entry, before, size, record: list | None = None) -> bool:
+    """Add one constraint; keep it if the sketch still solves without moving. Return kept.
+
+    A kept ``entry`` is appended to ``record`` when given.
+    """
     name, kind, args = entry[0], entry[1], entry[2:]
     index = sk.addConstraint(Sketcher.Constraint(kind, *args))
     status = sk.solve()
     if status == 0 and _shift(sk, before) <= SOLVER_TOLERANCE * size:
         if name:
             sk.renameConstraint(index, _unique_name(sk, name))
+        if record is not None:
+            record.append(entry)
         return True
     sk.delConstraint(index)
     sk.solve()
     return False
 
 
-def _try_batch(sk, entries, before, size) -> bool:
-    """All of ``entries`` or none: True when they were kept together."""
+def _try_batch(sk, entries, before, size, record: list | None = None) -> bool:
+    """All of ``entries`` or none: True when they were kept together (then recorded)."""
     if len(entries) == 1:
-        return _try(sk, entries[0], before, size)
+        return _try(sk, entries[0], before, size, record)
     first = len(sk.Constraints)
     made = sk.addConstraint([Sketcher.Constraint(e[1], *e[2:]) for e in entries])
     indices = list(made) if isinstance(made, (list, tuple)) else list(
         range(first, len(sk.Constraints)))
     if sk.solve() == 0 and _shift(sk, before) <= SOLVER_TOLERANCE * size:
+        if record is not None:
+            record.extend(entries)
         return True
     for index in sorted(indices, reverse=True):
         sk.delConstraint(index)
@@ -418,7 +463,7 @@ def _try_batch(sk, entries, before, size) -> bool:
     return False
 
 
-def _try_many(sk, entries, before, size) -> list:
+def _try_many(sk, entries, before, size, record: list | None = None) -> list:
     """Add constraints together; keep them when the sketch still solves without moving,
     else split the batch in halves and try each (a few solves for a whole loop, instead of one
     per constraint). Return the entries left out."""
@@ -427,7 +472,7 @@ def _try_many(sk, entries, before, size) -> list:
     if not _spend(sk):
         return list(entries)
     if len(entries) == 1:
-        return [] if _try(sk, entries[0], before, size) else list(entries)
+        return [] if _try(sk, entries[0], before, size, record) else list(entries)
     first = len(sk.Constraints)
     made = sk.addConstraint([Sketcher.Constraint(e[1], *e[2:]) for e in entries])
     indices = list(made) if isinstance(made, (list, tuple)) else list(
@@ -437,13 +482,15 @@ def _try_many(sk, entries, before, size) -> list:
         for index, e in zip(indices, entries):
             if e[0]:
                 sk.renameConstraint(index, _unique_name(sk, e[0]))
+        if record is not None:
+            record.extend(entries)
         return []
     for index in sorted(indices, reverse=True):
         sk.delConstraint(index)
     sk.solve()
     half = len(entries) // 2
-    return (_try_many(sk, entries[:half], before, size)
-            + _try_many(sk, entries[half:], before, size))
+    return (_try_many(sk, entries[:half], before, size, record)
+            + _try_many(sk, entries[half:], before, size, record))
 
 
 def _unique_name(sk, name: str) -> str:
@@ -465,6 +512,57 @@ def _shift(sk, before) -> float:
 
 
 def _draw(sk, plan: _Plan, size: float, constrain: bool, complete: bool = False) -> str:
+    """Add the plan's geometry after what ``sk`` holds, with the constraints the solver accepts.
+
+    The first loop of a sketch is constrained in place (:func:`_draw_here`). A further loop is
+    constrained alone in a scratch sketch (every trial solve then sees only that loop, not the
+    whole sketch: an 18-loop sketch took 78 s in place) and the kept constraints are added to
+    ``sk`` in one go, shifted by the index offset; if ``sk`` then does not solve unmoved, the
+    loop is constrained in place after all.
+    """
+    offset = len(sk.Geometry)
+    doc = getattr(sk, "Document", None)
+    if not constrain or offset == 0 or doc is None:
+        return _draw_here(sk, plan, size, constrain, complete)
+    equal_to, plan.equal_to = plan.equal_to, None
+    record: list = []
+    scratch = doc.addObject("Sketcher::SketchObject", "PcsScratch")
+    scratch.Label = f"{sk.Label} (scratch)"
+    _SOLVES.pop((doc.Name, scratch.Name), None)  # a fresh budget: the name may be reused
+    try:
+        drawn = _draw_here(scratch, plan, size, constrain, complete, record)
+    finally:
+        doc.removeObject(scratch.Name)
+    entries = []
+    for e in record:
+        if equal_to is not None and e[1] == "Radius" and plan.name == "circle":
+            entries.append((None, "Equal", equal_to, offset + e[2]))
+        else:
+            entries.append((e[0], *_shifted(e[1:], offset)))
+    n_geo, n_con = len(sk.Geometry), len(sk.Constraints)
+    for g in plan.geometry:
+        sk.addGeometry(g, False)
+    before = _endpoints(sk)
+    if entries:
+        sk.addConstraint([Sketcher.Constraint(e[1], *e[2:]) for e in entries])
+    if sk.solve() == 0 and _shift(sk, before) <= SOLVER_TOLERANCE * size:
+        for k, e in enumerate(entries):
+            if e[0]:
+                sk.renameConstraint(n_con + k, _unique_name(sk, e[0]))
+        return drawn
+    FreeCAD.Console.PrintLog(f"{sk.Label}: a loop's constraints did not carry over; "
+                             "constraining it in place\n")
+    for k in reversed(range(n_con, len(sk.Constraints))):
+        sk.delConstraint(k)
+    for k in reversed(range(n_geo, len(sk.Geometry))):
+        sk.delGeometry(k)
+    sk.solve()
+    plan.equal_to = equal_to
+    return _draw_here(sk, plan, size, constrain, complete)
+
+
+def _draw_here(sk, plan: _Plan, size: float, constrain: bool, complete: bool = False,
+               record: list | None = None) -> str:
     """Add the plan's geometry and, one by one, the constraints the solver accepts.
 
     The geometry goes after what the sketch already holds (the plan's indices are shifted).
@@ -489,11 +587,11 @@ def _draw(sk, plan: _Plan, size: float, constrain: bool, complete: bool = False)
     # all joins of the loop in one solve (the usual case), else one by one with fallbacks
     first = [(None, *(primary if primary is not None else fallback))
              for primary, fallback in plan.joins]
-    if first and not _try_batch(sk, first, before, size):
+    if first and not _try_batch(sk, first, before, size, record):
         for primary, fallback in plan.joins:
-            if primary is not None and _try(sk, (None, *primary), before, size):
+            if primary is not None and _try(sk, (None, *primary), before, size, record):
                 continue
-            joined &= _try(sk, (None, *fallback), before, size)
+            joined &= _try(sk, (None, *fallback), before, size, record)
     if not joined:
         FreeCAD.Console.PrintWarning(
             f"{sk.Label}: the solver rejected the joins of the {plan.name}; "
@@ -501,6 +599,8 @@ def _draw(sk, plan: _Plan, size: float, constrain: bool, complete: bool = False)
         for i in reversed(range(n_before, len(sk.Constraints))):
             sk.delConstraint(i)
         sk.solve()
+        if record is not None:
+            record.clear()
         return plan.name + "+free"
     fixed = []
     if plan.fixed is not None:
@@ -511,8 +611,8 @@ def _draw(sk, plan: _Plan, size: float, constrain: bool, complete: bool = False)
     if len(sk.Geometry) > MAX_DIMENSIONED_GEOMETRY:
         return plan.name
     extra = _completion(plan, offset, size) if complete else []
-    dropped = _try_many(sk, plan.dims + fixed, before, size)
-    _try_many(sk, extra, before, size)
+    dropped = _try_many(sk, plan.dims + fixed, before, size, record)
+    _try_many(sk, extra, before, size, record)
     if dropped:
         FreeCAD.Console.PrintLog(
             f"{sk.Label}: {len(dropped)} redundant or conflicting constraints left out: "

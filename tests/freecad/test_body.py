@@ -413,19 +413,22 @@ class TestRevolve(ModelCase):
 
 
 class TestOther(ModelCase):
-    def test_bspline_loop_and_two_bodies(self):
-        t = np.arange(72) * 2 * np.pi / 72
+    def test_long_polyline_and_two_bodies(self):
+        n = 72
+        t = np.arange(n) * 2 * np.pi / n
         ellipse = np.column_stack([20 * np.cos(t), 10 * np.sin(t)])
         first = [extrude(0, "Pad ellipse", "add", plane(), [poly_loop(ellipse)], 5.0)]
         second = [extrude(0, "Pad block", "add", plane((100, 0, 0)), [rect_loop(0, 0, 4, 3)],
                           2.0)]
         out = body.build_model(self.doc, model_of(first, second), name="Part")
         self.assertEqual([b.Label for b in out["bodies"]], ["Part 0", "Part 1"])
-        self.assertEqual(out["features"][0]["drawn"], ["bspline-interpolated"])
+        self.assertEqual(out["features"][0]["drawn"], ["polyline"])  # lines, each blocked
+        sk = out["features"][0]["sketch"]
+        self.assertEqual(len(sk.Geometry), n)
+        self.assertEqual({c.Type for c in sk.Constraints}, {"Block"})
         self.assertTrue(all(f["fully_constrained"] for f in out["features"]))
-        v = out["bodies"][0].Shape.Volume
-        # OCC integrates the volume of B-spline faces only to about 1 %
-        self.assertLess(abs(v - math.pi * 20 * 10 * 5) / v, 0.01)
+        polygon_area = n / 2 * 20 * 10 * math.sin(2 * math.pi / n)
+        self.assertVolume(out["bodies"][0].Shape, polygon_area * 5)
         self.assertEqual(len(out["shape"].Solids), 2)
 
     def test_fully_constrained_share(self):
@@ -483,11 +486,55 @@ class TestOther(ModelCase):
                         base["warnings"])
         self.assertEqual(base["drawn"], ["rectangle", "rectangle"])
         self.assertVolume(out["shape"], (2500 - 900) * 2 + math.pi * 9 * 4)
+        # later: of three bosses on the plate's top, the one off the plate is left out
+        bosses = [circle_loop((10, 40), 3), circle_loop((200, 200), 3), circle_loop((45, 45), 2)]
+        out = self.build([extrude(0, "Pad base", "add", plane(), loops[:2], 2.0),
+                          extrude(1, "Pad bosses", "add", plane((0, 0, 2)), bosses, 4.0)],
+                         fresh=True)
+        f = out["features"][1]
+        self.assertTrue(f["ok"], f["error"])
+        self.assertEqual(f["drawn"], ["circle", "circle"])
+        self.assertTrue(any("left out loops [1]" in w for w in f["warnings"]), f["warnings"])
+        self.assertVolume(out["shape"], (2500 - 900) * 2 + math.pi * (9 + 4) * 4)
         # the Part workbench keeps every solid (the island and the far square too)
         out = self.build([extrude(0, "Pad base", "add", plane(), loops, 2.0)], mode="part",
                          fresh=True)
         self.assertTrue(out["features"][0]["ok"])
         self.assertVolume(out["shape"], (2500 - 900 + 100 + 100) * 2)
+
+    def test_unjoinable_primitive_falls_back_to_its_points(self):
+        # a "polygon" whose segments leave 4 % gaps: the solver refuses to close them, so the
+        # loop is drawn through its points instead of as an open wire
+        segs = [{"type": "line", "start": [0, 0], "end": [10, 0]},
+                {"type": "line", "start": [10, 0.4], "end": [10, 10]},
+                {"type": "line", "start": [10, 10], "end": [0, 10]},
+                {"type": "line", "start": [0, 10], "end": [0, 0]}]
+        loop = {"points2d": [[0, 0], [10, 0], [10, 10], [0, 10]],
+                "primitive": {"type": "polygon", "segments": segs, "name": "polygon"}}
+        out = self.build([extrude(0, "Pad base", "add", plane(), [loop], 2.0)])
+        f = out["features"][0]
+        self.assertTrue(f["ok"], f["error"])
+        self.assertEqual(f["drawn"], ["polyline"])
+        self.assertTrue(f["fully_constrained"])
+        self.assertVolume(out["shape"], 200.0)
+
+    def test_drawing_error_leaves_nothing_behind(self):
+        from freecad_pcs.cad import sketch
+
+        saved = sketch.add_loop
+
+        def broken(*args, **kwargs):
+            raise RuntimeError("OCC refused")
+
+        sketch.add_loop = broken
+        try:
+            out = self.build(plate_features())
+        finally:
+            sketch.add_loop = saved
+        self.assertEqual([f["ok"] for f in out["features"]], [False, False])
+        self.assertIn("OCC refused", out["features"][0]["error"])
+        self.assertEqual([o.TypeId for o in self.doc.Objects
+                          if o.TypeId.startswith(("Sketcher", "PartDesign::P"))], [])
 
     def test_bad_model(self):
         with self.assertRaises(ValueError):
