@@ -184,6 +184,9 @@ class TestBuildPanel(ModelTestCase):
         result = json.loads(self.analysis.ResultJson)
         sid = self.sets[0].SetId
         feats = result["model"]["bodies"][0]["features"]
+        # only feature 0 credits a set here (the engine credits the sets that gave directions)
+        for ft in feats:
+            ft["source"] = "outline, slice along (0, 0, 1) from normals"
         feats[0]["source"] = f"outline, set {sid}"
         credited = make.make_analysis(self.doc, self.mesh_obj, {"Seeds": 300},
                                       result=json.dumps(result))
