@@ -948,7 +948,10 @@ def snap_features(feats: list[dict], size: float, rel_tol: float = 2e-5) -> dict
     Lengths and sketch-plane offsets always; positions (circle centres, the corners of
     all-line outlines, plane offsets) only in sketch frames along world axes, where a round
     coordinate means something. Equal radii are one value first. Uncertainty: ``rel_tol`` x
-    the body's size, or twice the primitive's own RMS fit error where that is larger (a scan).
+    the body's size, or a quarter of the primitive's RMS fit error where that is larger (a
+    scan). Not more: on a CAD tessellation the fit error is the chords' sag, while the
+    vertices lie on the circle (a 0.1 inch rod, r = 2.54 mm in 38 chords, has an RMS of 0.005;
+    twice that snapped it to 2.55).
     Returns the :class:`~freecad_pcs.engine.snap.Snapper` summary.
     """
     from freecad_pcs.engine.snap import Snapper, unify
@@ -958,7 +961,7 @@ def snap_features(feats: list[dict], size: float, rel_tol: float = 2e-5) -> dict
     circles = [lp["primitive"] for ft in feats for lp in ft["loops"]
                if (lp.get("primitive") or {}).get("type") == "circle"]
     if circles:
-        tol_c = max([base_tol] + [2 * float(c.get("fit_error") or 0) for c in circles])
+        tol_c = max([base_tol] + [0.25 * float(c.get("fit_error") or 0) for c in circles])
         radii = unify([c["radius"] for c in circles], tol_c)
         for c, r in zip(circles, radii):
             c["radius"] = float(r)
@@ -978,7 +981,7 @@ def snap_features(feats: list[dict], size: float, rel_tol: float = 2e-5) -> dict
                 ft["length"] = sn(float(ft["length"]))
         for lp in ft["loops"]:
             prim = lp.get("primitive") or {}
-            tol = max(base_tol, 2 * float(prim.get("fit_error") or 0))
+            tol = max(base_tol, 0.25 * float(prim.get("fit_error") or 0))
             if prim.get("type") == "circle":
                 prim["radius"] = sn(prim["radius"], tol)
                 if aligned:

@@ -328,7 +328,7 @@ def _point_triangle_distance(p, a, b, c) -> np.ndarray:
     return np.linalg.norm(p - closest, axis=1)
 
 
-def agreement(mesh_v, mesh_f, model_v, model_f, n_cells: int = 400_000,
+def agreement(mesh_v, mesh_f, model_v, model_f, n_cells: int = 1_000_000,
               n_samples: int = 20_000, tol_share: float = 0.005) -> dict:
     """How well a model (its tessellation) agrees with a mesh: the figures a user reads.
 
