@@ -317,6 +317,7 @@ def make_feature_sketch(doc, feature: dict, loops: list[dict], container=None,
         sk = container.newObject("Sketcher::SketchObject", "Sketch")
     else:
         sk = doc.addObject("Sketcher::SketchObject", "Sketch")
+    sketch.reset_budget(sk)
     try:
         sk.Label = f"Sketch {name}"
         sk.Placement = geometry.plane_placement(feature["plane"])

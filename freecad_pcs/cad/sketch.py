@@ -66,6 +66,11 @@ MAX_SOLVES_PER_SKETCH = 300
 _SOLVES: dict = {}
 
 
+def reset_budget(sk) -> None:
+    """A new sketch starts with a full solver budget (names are reused after deletions)."""
+    _SOLVES.pop((sk.Document.Name if sk.Document else "", sk.Name), None)
+
+
 def _spend(sk) -> bool:
     """Count one solver run against ``sk``'s budget; False once it is used up."""
     key = (sk.Document.Name if sk.Document else "", sk.Name)
@@ -110,6 +115,7 @@ def make_profile_sketch(doc, profile: dict, name: str = "Profile", constrain: bo
         raise ValueError("profile has no plane")
     placement = geometry.plane_placement(profile["plane"])
     sk = doc.addObject("Sketcher::SketchObject", name)
+    reset_budget(sk)
     try:
         sk.Label = name
         sk.Placement = placement
@@ -528,7 +534,7 @@ def _draw(sk, plan: _Plan, size: float, constrain: bool, complete: bool = False)
     record: list = []
     scratch = doc.addObject("Sketcher::SketchObject", "PcsScratch")
     scratch.Label = f"{sk.Label} (scratch)"
-    _SOLVES.pop((doc.Name, scratch.Name), None)  # a fresh budget: the name may be reused
+    reset_budget(scratch)
     try:
         drawn = _draw_here(scratch, plan, size, constrain, complete, record)
     finally:

@@ -29,7 +29,8 @@ This stage does that step by the part's agreement with the mesh.
    part of an earlier cut, as it would in the CAD tool).
 7. **Designer form.** Through-cuts that lie inside the base outline become holes of the base
    sketch (one Pad with its holes, as a designer draws it), and cuts of equal depth in one plane
-   are one Pocket with several loops; the IoU is checked unchanged by each rewrite.
+   are one Pocket with several loops (the same region by construction: a through-cut inside
+   the outline, touched by no other add).
 
 Everything is relative to the body's size, so metres, inches and millimetres behave the same.
 The output is the MODEL block of ``docs/result-schema.md``.
@@ -78,7 +79,7 @@ class ComposeParams:
 
 
 def face_components(faces: np.ndarray, n_vertices: int) -> list[np.ndarray]:
-    """Face index arrays of the edge-connected components, largest first."""
+    """Face index arrays of the connected components (faces sharing a vertex), largest first."""
     f = np.asarray(faces, dtype=np.int64)
     m = len(f)
     # faces sharing a vertex are connected (robust to non-manifold seams)
@@ -129,7 +130,7 @@ def _unit(v):
 
 
 def candidate_directions(normals, areas, extra=(), max_directions: int = 4,
-                         max_extra: int = 3) -> list[dict]:
+                         max_extra: int = 4) -> list[dict]:
     """Extrusion / revolution directions, best first: ``[{"d": (3,), "score", "source"}]``.
 
     The ``max_directions`` best of the mesh's own evidence (the largest clusters of face
@@ -339,7 +340,11 @@ class _Direction:
         self.layers = []  # (t0, t1, loops2d, depth, raster)
 
     def slice_at(self, t):
-        loops, _ = self.body.slicer.loops_from_distances(self.t_all - t)
+        loops, chains = self.body.slicer.loops_from_distances(self.t_all - t)
+        # an open mesh leaves a loop as a chain: closed when its ends nearly meet
+        for ch in chains:
+            if len(ch) >= 3 and np.linalg.norm(ch[0] - ch[-1]) <= 0.02 * self.size:
+                loops.append(ch)
         loops2d = [to_2d(p, np.zeros(3), self.e1, self.e2) for p in loops]
         size = self.size
         loops2d = [q for q in loops2d if abs(loop_area(q)) > 1e-8 * size * size]
@@ -361,8 +366,8 @@ class _Direction:
             for g in groups:
                 if w[g].sum() > 1e-4 * body.area:
                     levels.append(float(np.average(tc[g], weights=w[g])))
-        levels = np.unique(np.round(np.sort(levels) / tol) * tol) if tol > 0 else levels
-        levels = np.clip(levels, self.tmin, self.tmax)
+        # the cap heights as measured (area-weighted means): near-duplicates merge below
+        levels = np.clip(np.unique(np.sort(levels)), self.tmin, self.tmax)
         merged = [levels[0]]
         for lv in levels[1:]:
             if lv - merged[-1] > 2 * tol:
@@ -767,7 +772,8 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
             bodies_out.append({"id": bi, "features": [], "iou": 0.0,
                                "note": "no enclosed volume found"})
             continue
-        extra = set_directions(sets) + list(extra_directions or ())
+        # a residual round's own directions first: they are why the round runs
+        extra = list(extra_directions or ()) + set_directions(sets)
         dirs = candidate_directions(body.fn, body.fa, extra, params.max_directions)
         cands = []
         dir_objs = []
@@ -785,10 +791,11 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
             residual.append(body.points[state != body.occ])
         feats = _designer_form(seq, cands, dir_objs, body, params)
         intent = snap_features(feats, body.diag, params.snap_tol) if params.snap else None
-        # the final IoU after the rewrites (they must not change it materially)
         feats_iou = score
-        total_inter += int(np.count_nonzero(state & body.occ))
-        total_union += int(np.count_nonzero(state | body.occ))
+        # by volume: every body has its own grid of about n_cells cells
+        cv = body.grid.cell_volume
+        total_inter += cv * int(np.count_nonzero(state & body.occ))
+        total_union += cv * int(np.count_nonzero(state | body.occ))
         for ft in feats:
             ft["id"] = fid
             fid += 1
@@ -938,6 +945,20 @@ def _flip_v(loops: list[dict]) -> list[dict]:
     return out
 
 
+def _all_axis_lines(prim: dict) -> bool:
+    """Every segment a line along the sketch's u or v axis (so snapped corners stay square)."""
+    segs = prim.get("segments") or []
+    if not segs:
+        return False
+    for sg in segs:
+        if sg.get("type") != "line":
+            return False
+        d = np.abs(np.asarray(sg["end"], dtype=float) - np.asarray(sg["start"], dtype=float))
+        if min(d) > 1e-9 * max(max(d), 1e-300):
+            return False
+    return True
+
+
 def _axis_aligned(v) -> bool:
     return bool(np.any(np.abs(np.abs(np.asarray(v, dtype=float)) - 1.0) < 1e-12))
 
@@ -961,7 +982,10 @@ def snap_features(feats: list[dict], size: float, rel_tol: float = 2e-5) -> dict
     circles = [lp["primitive"] for ft in feats for lp in ft["loops"]
                if (lp.get("primitive") or {}).get("type") == "circle"]
     if circles:
-        tol_c = max([base_tol] + [0.25 * float(c.get("fit_error") or 0) for c in circles])
+        # one tolerance for the merge, from the typical circle (a single loose one must not
+        # merge the distinct radii of precise holes)
+        tol_c = max(base_tol, 0.25 * float(np.median([float(c.get("fit_error") or 0)
+                                                     for c in circles])))
         radii = unify([c["radius"] for c in circles], tol_c)
         for c, r in zip(circles, radii):
             c["radius"] = float(r)
@@ -979,21 +1003,33 @@ def snap_features(feats: list[dict], size: float, rel_tol: float = 2e-5) -> dict
                 ft["length"] = float(t1 - t0)
             else:
                 ft["length"] = sn(float(ft["length"]))
+        arc_centres = [np.asarray(sg["center"], dtype=float) for lp in ft["loops"]
+                       for sg in (lp.get("primitive") or {}).get("segments", [])
+                       if sg.get("type") == "arc"]
         for lp in ft["loops"]:
             prim = lp.get("primitive") or {}
             tol = max(base_tol, 0.25 * float(prim.get("fit_error") or 0))
             if prim.get("type") == "circle":
                 prim["radius"] = sn(prim["radius"], tol)
-                if aligned:
+                c = np.asarray(prim["center2d"], dtype=float)
+                # a hole concentric with an arc (a lug's end) keeps the arc's centre
+                shared = any(np.linalg.norm(c - a) <= 10 * tol for a in arc_centres)
+                if aligned and not shared:
                     prim["center2d"] = [sn(x, tol) for x in prim["center2d"]]
-            elif prim.get("type") == "polygon" and aligned and all(
-                    sg.get("type") == "line" for sg in prim.get("segments", [])):
+            elif prim.get("type") == "polygon" and aligned and _all_axis_lines(prim):
                 for sg in prim["segments"]:
                     sg["start"] = [sn(x, tol) for x in sg["start"]]
                     sg["end"] = [sn(x, tol) for x in sg["end"]]
-                for key in ("width", "height"):
-                    if isinstance(prim.get(key), (int, float)):
-                        prim[key] = sn(prim[key], tol)
+                # sizes and centre follow from the snapped corners
+                pts = np.array([sg["start"] for sg in prim["segments"]], dtype=float)
+                if prim.get("name") == "rectangle":
+                    ext = np.ptp(pts, axis=0)
+                    if isinstance(prim.get("width"), (int, float)):
+                        w_first = abs(prim["width"] - ext[0]) <= abs(prim["width"] - ext[1])
+                        prim["width"], prim["height"] = (
+                            (float(ext[0]), float(ext[1])) if w_first
+                            else (float(ext[1]), float(ext[0])))
+                    prim["center2d"] = (0.5 * (pts.min(axis=0) + pts.max(axis=0))).tolist()
     return sn.summary()
 
 

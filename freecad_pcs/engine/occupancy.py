@@ -367,7 +367,9 @@ def agreement(mesh_v, mesh_f, model_v, model_f, n_cells: int = 1_000_000,
     lo = np.minimum(mv.min(axis=0), sv.min(axis=0))
     hi = np.maximum(mv.max(axis=0), sv.max(axis=0))
     grid = make_grid(lo, hi, n_cells)
-    a = mesh_occupancy(mv, mf, grid, _shells(mf, len(mv)))
+    a = np.zeros(grid.size, dtype=bool)
+    for shells in _bodies(mv, mf):  # parity inside a body, union between bodies
+        a |= mesh_occupancy(mv, mf, grid, shells)
     b = mesh_occupancy(sv, sf, grid, rule="nonzero")
     out["iou"] = iou(a, b)
     ps, _ = surface_samples(mv, mf, n_samples, seed=0, centroids=False)
@@ -393,7 +395,10 @@ def agreement(mesh_v, mesh_f, model_v, model_f, n_cells: int = 1_000_000,
     return out
 
 
-def _shells(faces, n_vertices):
-    from freecad_pcs.engine.compose import face_components
+def _bodies(vertices, faces):
+    """Shells grouped into bodies as the composition groups them (a shell inside another's
+    box belongs to it)."""
+    from freecad_pcs.engine.compose import face_components, group_bodies
 
-    return face_components(faces, n_vertices)
+    comps = face_components(faces, len(vertices))
+    return group_bodies(vertices, faces, comps, 0.0)

@@ -337,7 +337,16 @@ def _compose(result, model, raw, params, clock) -> None:
         v, f = model.vertices, model.faces
     cp = params.compose_params
     residual: list = []
-    best = compose(v, f, result.sets, cp, cancel=clock.cancel, residual=residual)
+    try:
+        best = compose(v, f, result.sets, cp, cancel=clock.cancel, residual=residual)
+    except Cancelled:
+        raise
+    except Exception as exc:  # noqa: BLE001 - the sections and sets stay; the sets can be built
+        log.exception("compose failed")
+        result.summary["compose_error"] = f"{type(exc).__name__}: {exc}"
+        result.model = None
+        clock.stop()
+        return
     extra: list = []
     rounds = []
     for r in range(max(0, params.residual_rounds)):

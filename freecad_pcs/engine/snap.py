@@ -3,9 +3,8 @@
 A CAD export's vertices are exact to float32 (a 10 mm hole comes back as 9.99999 or 10.00002);
 a scan's to its noise. A value is replaced by the coarsest round number within its own
 uncertainty: candidates are multiples of 1, 0.5, 0.1, 0.05, 0.01 and 0.005 of the part's unit
-step (``unit_step``: 1 for a part of about 10-1000 across, 0.001 for one of about 0.01-1, so a
-part modelled in metres snaps to 0.1 mm exactly as the same part in mm does), tried coarsest
-first. A value farther than its uncertainty from every candidate is kept as measured: snapping
+step (``unit_step``: 1 for a part 1 to 10,000 across, 0.001 for one under 1, so a part modelled
+in metres snaps to 0.1 mm exactly as the same part in mm does), tried coarsest first. A value farther than its uncertainty from every candidate is kept as measured: snapping
 never moves geometry by more than the data can tell.
 
 Repeated values (equal holes, equal pads) are first made one value: values within their
@@ -23,11 +22,14 @@ STEPS = (1.0, 0.5, 0.1, 0.05, 0.01, 0.005)
 
 
 def unit_step(size: float) -> float:
-    """The part's round unit: a power of 1000 (1 for 10..1000 across, 1e-3 for 0.01..1 ...)."""
+    """The part's round unit: 1 for a part 1 to 10,000 across (mm), 0.001 below (a part in
+    metres: 0.1 mm steps), 1000 above."""
     size = abs(float(size))
     if not size > 0 or not math.isfinite(size):
         return 1.0
-    return 1000.0 ** math.floor(math.log10(size / 10.0) / 3.0)
+    if size < 1.0:
+        return 1e-3
+    return 1.0 if size < 1e4 else 1e3
 
 
 def snap_value(x: float, unit: float, tol: float) -> float:

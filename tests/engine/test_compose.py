@@ -236,3 +236,39 @@ def test_agreement_of_a_model_whose_faces_share_no_vertices():
     f = np.arange(len(v)).reshape(-1, 3)
     r = occupancy.agreement(a.vertices, a.faces, v, f)
     assert r["iou"] == pytest.approx(1.0)
+
+
+def test_cap_heights_are_kept_as_measured():
+    # regression (review): breakpoints were rounded to a grid of 0.1 % of the extent, so a
+    # 10 mm plate under a boss reaching z = 24.3 became a 10.0116 Pad
+    m = mf.Manifold.cube([40, 40, 10]) + mf.Manifold.cube([10, 10, 14.3]).translate([15, 15, 10])
+    model = composed(*arrays(m))
+    base = model["bodies"][0]["features"][0]
+    assert base["name"] == "Pad base"
+    assert base["length"] == pytest.approx(10.0, abs=1e-9)
+
+
+def test_residual_directions_are_not_crowded_out_by_set_directions():
+    # regression (review): the sets' directions came first and used up the extra places
+    sets = [{"id": k, "kind": "extrusion", "n_sections": 10,
+             "params": {"direction": list(d)}}
+            for k, d in enumerate([(1, 0.3, 0), (0.3, 1, 0.2), (0.2, 0.1, 1), (1, 1, 1)])]
+    resid = np.array([1.0, -1.0, 0.5]) / 1.5
+    v, f = compose.prepare_for_compose(*plate_part())
+    m = compose.compose(v, f, sets=sets, extra_directions=[(resid, "residual round 1")])
+    sources = [d["source"] for d in m["bodies"][0]["directions"]]
+    assert any("residual round 1" in s for s in sources)
+
+
+def test_agreement_counts_overlapping_bodies_as_their_union():
+    # regression (review): every shell was combined by parity, so two overlapping solids
+    # cancelled where they meet
+    a = trimesh.creation.box((10, 10, 10))
+    b = trimesh.creation.box((10, 10, 10))
+    b.apply_translation((5, 0, 0))
+    v = np.vstack([a.vertices, b.vertices])
+    f = np.vstack([a.faces, b.faces + len(a.vertices)])
+    union = trimesh.creation.box((15, 10, 10))
+    union.apply_translation((2.5, 0, 0))
+    r = occupancy.agreement(v, f, union.vertices, union.faces)
+    assert r["iou"] > 0.97

@@ -6,7 +6,7 @@ from numpy.testing import assert_allclose
 from freecad_pcs.engine import snap
 
 
-@pytest.mark.parametrize("size, unit", [(100.0, 1.0), (356.0, 1.0), (12.0, 1.0),
+@pytest.mark.parametrize("size, unit", [(100.0, 1.0), (356.0, 1.0), (12.0, 1.0), (5.0, 1.0),
                                         (0.04, 1e-3), (0.23, 1e-3), (5000.0, 1.0),
                                         (50000.0, 1000.0)])
 def test_unit_step_follows_the_scale(size, unit):
