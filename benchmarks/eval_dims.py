@@ -10,62 +10,96 @@ circle diameters, rectangle width / height, segment lengths, arc radii, each loo
 width and height, a hexagon's across-flats, a revolve profile's radii and heights. Prints how
 many are within 0.5 % and how many equal the round value (after design-intent snapping).
 """
+
 import glob
 import json
 import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
 import numpy as np  # noqa: E402
+
 from freecad_pcs.engine import compose, meshprep  # noqa: E402
-SKIP = {"n_holes", "z0", "corner_radius", "inner_fillet", "edge_size", "bore_chamfer", "boss_center", "bolt_circle_diameter"}
-def flat(d, key=""):
+
+SKIP = {"n_holes", "z0", "corner_radius", "inner_fillet", "edge_size", "bore_chamfer",
+        "boss_center", "bolt_circle_diameter"}
+
+
+def true_dims(d, key=""):
+    """``(name, value)`` of every positive size in a part's ``dims`` (positions left out)."""
     if isinstance(d, dict):
         for k, v in d.items():
-            if k in SKIP: continue
-            yield from flat(v, k)
+            if k not in SKIP:
+                yield from true_dims(v, k)
     elif isinstance(d, list):
-        if key in ("center", "corner"): return      # positions: measured separately
-        for v in d: yield from flat(v, key)
-    elif isinstance(d, (int, float)) and not isinstance(d, bool) and d and d > 0:
+        if key not in ("center", "corner"):
+            for v in d:
+                yield from true_dims(v, key)
+    elif isinstance(d, (int, float)) and not isinstance(d, bool) and d > 0:
         yield key, float(d)
-tot = rec = exact = 0; misses = []
-for path in sorted(glob.glob(os.path.join(sys.argv[1], '*_[0-9].json'))):
-    info = json.load(open(path))
-    v, f = meshprep.load_mesh_arrays(path.replace('.json', '.stl'))
-    v, f = compose.prepare_for_compose(v, f)
-    m = compose.compose(v, f)
+
+
+def model_values(model) -> np.ndarray:
+    """Every size a designer could read off the model's features and sketches."""
     vals = []
-    for b in m['bodies']:
-        for ft in b['features']:
-            if ft['type'] == 'extrude': vals.append(ft['length'])
-            for lp in ft['loops']:
-                p = lp['primitive'] or {}
-                q = np.array(lp['points2d'])
-                vals += list(np.ptp(q, axis=0))  # a loop's overall width and height
-                segs = p.get('segments', [])
-                if len(segs) == 6 and all(sg['type'] == 'line' for sg in segs):
+    for b in model["bodies"]:
+        for ft in b["features"]:
+            if ft["type"] == "extrude":
+                vals.append(ft["length"])
+            for lp in ft["loops"]:
+                p = lp["primitive"] or {}
+                q = np.array(lp["points2d"])
+                vals += list(np.ptp(q, axis=0))  # the loop's overall width and height
+                if p.get("type") == "circle":
+                    vals.append(2 * p["radius"])
+                for k in ("width", "height"):
+                    if isinstance(p.get(k), (int, float)):
+                        vals.append(p[k])
+                segs = p.get("segments", [])
+                if len(segs) == 6 and all(sg["type"] == "line" for sg in segs):
                     c = q.mean(axis=0)
-                    ds = [abs(np.cross(np.array(sg['end']) - sg['start'], c - np.array(sg['start']))) / np.linalg.norm(np.array(sg['end']) - sg['start']) for sg in segs]
-                    vals.append(2 * float(np.mean(ds)))  # across flats
-                if p.get('type') == 'circle': vals.append(2 * p['radius'])
-                for k in ('width', 'height'):
-                    if isinstance(p.get(k), (int, float)): vals.append(p[k])
-                for sg in p.get('segments', []):
-                    a, c = np.array(sg['start']), np.array(sg['end'])
-                    vals.append(float(np.linalg.norm(a - c)))
-                    if sg['type'] == 'arc': vals.append(2 * sg['radius']); vals.append(sg['radius'])
-                    # revolve profiles: radii are u coordinates, heights v
-                    if ft['type'] == 'revolve': vals += [2 * abs(a[0]), abs(a[1])]
-    vals = np.array(vals) if vals else np.zeros(1)
-    for key, d in flat(info['dims']):
-        tot += 1
-        j = int(np.argmin(np.abs(vals - d)))
-        err = abs(vals[j] - d) / d
-        if err <= 0.005:
-            rec += 1
-            if abs(vals[j] - d) <= 1e-9 * max(d, 1e-300) * 1e3: exact += 1
-        else:
-            misses.append((path.split('/')[-1], key, d, float(vals[j])))
-print(f"true dims {tot}, recovered within 0.5%: {rec} ({100*rec/tot:.0f}%), exactly the round value: {exact} ({100*exact/tot:.0f}%)")
-for mm in misses[:40]: print('  miss', mm)
+                    dist = []
+                    for sg in segs:
+                        a, e = np.array(sg["start"]), np.array(sg["end"])
+                        dist.append(abs(np.cross(e - a, c - a)) / np.linalg.norm(e - a))
+                    vals.append(2 * float(np.mean(dist)))  # a hexagon's across-flats
+                for sg in segs:
+                    a, e = np.array(sg["start"]), np.array(sg["end"])
+                    vals.append(float(np.linalg.norm(a - e)))
+                    if sg["type"] == "arc":
+                        vals += [2 * sg["radius"], sg["radius"]]
+                    if ft["type"] == "revolve":  # (r, z): radii and heights
+                        vals += [2 * abs(a[0]), abs(a[1])]
+    return np.array(vals) if vals else np.zeros(1)
+
+
+def main(folder: str) -> int:
+    total = recovered = exact = 0
+    misses = []
+    for path in sorted(glob.glob(os.path.join(folder, "*_[0-9].json"))):
+        with open(path, encoding="utf-8") as fh:
+            info = json.load(fh)
+        v, f = meshprep.load_mesh_arrays(path[:-5] + ".stl")
+        v, f = compose.prepare_for_compose(v, f)
+        vals = model_values(compose.compose(v, f))
+        for key, d in true_dims(info["dims"]):
+            total += 1
+            j = int(np.argmin(np.abs(vals - d)))
+            if abs(vals[j] - d) <= 0.005 * d:
+                recovered += 1
+                exact += int(abs(vals[j] - d) <= 1e-6 * d)
+            else:
+                misses.append((os.path.basename(path), key, d, float(vals[j])))
+    if not total:
+        print(f"no parts in {folder}")
+        return 1
+    print(f"true dims {total}, recovered within 0.5%: {recovered} ({100 * recovered / total:.0f}%)"
+          f", exactly the round value: {exact} ({100 * exact / total:.0f}%)")
+    for m in misses:
+        print("  miss", m)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1] if len(sys.argv) > 1 else "cadparts"))

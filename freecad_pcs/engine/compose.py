@@ -893,7 +893,8 @@ def _designer_form(seq, cands, dirs, body, params) -> list[dict]:
             feat = {"name": name, "type": "extrude", "role": it["role"], "plane": plane,
                     "loops": loops, "length": length}
         else:
-            plane = {"origin": c.axis_point.tolist(), "normal": (-D.e2).tolist(), "xdir": D.e1.tolist()}
+            plane = {"origin": c.axis_point.tolist(), "normal": (-D.e2).tolist(),
+                     "xdir": D.e1.tolist()}
             name = ("Revolution body" if k == 0 else "Revolution") if it["role"] == "add" \
                 else "Groove"
             feat = {"name": name, "type": "revolve", "role": it["role"], "plane": plane,

@@ -4,8 +4,9 @@ A CAD export's vertices are exact to float32 (a 10 mm hole comes back as 9.99999
 a scan's to its noise. A value is replaced by the coarsest round number within its own
 uncertainty: candidates are multiples of 1, 0.5, 0.1, 0.05, 0.01 and 0.005 of the part's unit
 step (``unit_step``: 1 for a part 1 to 10,000 across, 0.001 for one under 1, so a part modelled
-in metres snaps to 0.1 mm exactly as the same part in mm does), tried coarsest first. A value farther than its uncertainty from every candidate is kept as measured: snapping
-never moves geometry by more than the data can tell.
+in metres snaps to 0.1 mm exactly as the same part in mm does), tried coarsest first. A value
+farther than its uncertainty from every candidate is kept as measured: snapping never moves
+geometry by more than the data can tell.
 
 Repeated values (equal holes, equal pads) are first made one value: values within their
 uncertainty of each other are replaced by their mean (:func:`unify`), then snapped once.
