@@ -51,6 +51,18 @@ def _mesh_collection(vertices, faces, max_faces=12000, light=(0.3, -0.5, 0.8), a
     return Poly3DCollection(tri, facecolors=col, edgecolors="none", linewidths=0)
 
 
+def _set_view(ax, centre, half: float, elev: float, azim: float, zoom: float) -> None:
+    """A cube of side ``2 half`` about ``centre``, seen from (elev, azim), no axes."""
+    for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
+        setter(c - half, c + half)
+    try:
+        ax.set_box_aspect((1, 1, 1), zoom=zoom)
+    except TypeError:  # matplotlib < 3.6 has no zoom
+        ax.set_box_aspect((1, 1, 1))
+    ax.view_init(elev=elev, azim=azim)
+    ax.set_axis_off()
+
+
 def _split_big_triangles(v, f, max_edge: float, max_faces: int = 12000):
     """Triangles cut in four until their edges are shorter than ``max_edge`` (matplotlib's
     painter's sort draws a CAD tessellation's long triangles in the wrong order)."""
@@ -92,14 +104,7 @@ def plot_comparison(mesh_v, mesh_f, model_v, model_f, path, unexplained_faces=()
             ax = fig.add_subplot(2, len(views), r * len(views) + k + 1, projection="3d")
             if len(f):
                 ax.add_collection3d(_mesh_collection(v, f, **style))
-            for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
-                setter(c - half, c + half)
-            try:
-                ax.set_box_aspect((1, 1, 1), zoom=1.3)
-            except TypeError:  # matplotlib < 3.6 has no zoom
-                ax.set_box_aspect((1, 1, 1))
-            ax.view_init(elev=elev, azim=azim)
-            ax.set_axis_off()
+            _set_view(ax, centre, half, elev, azim, zoom=1.3)
             if k == 0:
                 ax.set_title(label, fontsize=9)
     if title:
@@ -139,14 +144,7 @@ def plot_sections(vertices, faces, curves, path, title="", legend=None, views=((
             if closed and len(p) > 2:
                 p = np.vstack([p, p[:1]])
             ax.plot(p[:, 0], p[:, 1], p[:, 2], color=color, linewidth=lw)
-        for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
-            setter(c - half, c + half)
-        try:
-            ax.set_box_aspect((1, 1, 1), zoom=1.35)
-        except TypeError:  # matplotlib < 3.6 has no zoom
-            ax.set_box_aspect((1, 1, 1))
-        ax.view_init(elev=elev, azim=azim)
-        ax.set_axis_off()
+        _set_view(ax, centre, half, elev, azim, zoom=1.35)
     if title:
         fig.suptitle(title, fontsize=11)
     if legend:

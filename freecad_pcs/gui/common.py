@@ -327,3 +327,28 @@ def set_visible(obj, visible: bool) -> None:
         obj.Visibility = bool(visible)
     except (AttributeError, ReferenceError, RuntimeError):
         pass
+
+
+def task_form(object_name: str, title: str, command: str):
+    """A task panel's widget with its vertical layout: ``(form, layout)``."""
+    from PySide import QtGui
+
+    form = QtGui.QWidget()
+    form.setObjectName(object_name)
+    form.setWindowTitle(title)
+    form.setWindowIcon(QtGui.QIcon(icon_path(command)))
+    return form, QtGui.QVBoxLayout(form)
+
+
+class TaskPanel:
+    """What every PCS task panel shares: OK / Cancel, and ``show`` in the task view."""
+
+    shown = False
+
+    def getStandardButtons(self):  # noqa: N802 - FreeCAD's name
+        return standard_buttons("Ok", "Cancel")
+
+    def show(self) -> None:
+        """Show this panel in the task view."""
+        FreeCADGui.Control.showDialog(self)
+        self.shown = True

@@ -56,7 +56,7 @@ POLL_MS = 40
 _RUNNING: set = set()
 
 
-class AnalyzePanel:
+class AnalyzePanel(common.TaskPanel):
     """Task panel of PCS_Analyze for one mesh (``form``, ``accept``, ``reject``)."""
 
     def __init__(self, mesh_obj, region=None):
@@ -90,11 +90,7 @@ class AnalyzePanel:
     # -- the form ---------------------------------------------------------------------------
 
     def _build_form(self, mesh_obj):
-        form = QtGui.QWidget()
-        form.setObjectName("PcsAnalyzePanel")
-        form.setWindowTitle("PCS Analyze")
-        form.setWindowIcon(QtGui.QIcon(common.icon_path("PCS_Analyze")))
-        layout = QtGui.QVBoxLayout(form)
+        form, layout = common.task_form("PcsAnalyzePanel", "PCS Analyze", "PCS_Analyze")
 
         facets = mesh_obj.Mesh.CountFacets
         info = QtGui.QLabel(f"Mesh: <b>{mesh_obj.Label}</b> ({facets} facets, "
@@ -177,14 +173,6 @@ class AnalyzePanel:
         return params
 
     # -- task dialog protocol ---------------------------------------------------------------
-
-    def getStandardButtons(self):  # noqa: N802 - FreeCAD's name
-        return common.standard_buttons("Ok", "Cancel")
-
-    def show(self) -> None:
-        """Show this panel in the task view."""
-        FreeCADGui.Control.showDialog(self)
-        self.shown = True
 
     def accept(self):
         """OK: start the analysis on a worker thread; the panel closes when it is done."""

@@ -54,7 +54,7 @@ COLUMN_TIPS = ("Check to build the feature; its name in the model tree",
 COL_FEATURE, COL_ROLE, COL_GAIN, COL_SOURCE = range(len(COLUMNS))
 
 
-class BuildPanel:
+class BuildPanel(common.TaskPanel):
     """Task panel of PCS_BuildFeatures for one PcsAnalysis (``form``, ``accept``, ``reject``).
 
     ``sets_scope``: the analysis whose enabled sets the "one feature per set" mode builds
@@ -81,11 +81,7 @@ class BuildPanel:
     # -- the form ---------------------------------------------------------------------------
 
     def _build_form(self):
-        form = QtGui.QWidget()
-        form.setObjectName("PcsBuildPanel")
-        form.setWindowTitle("PCS Build features")
-        form.setWindowIcon(QtGui.QIcon(common.icon_path("PCS_BuildFeatures")))
-        layout = QtGui.QVBoxLayout(form)
+        form, layout = common.task_form("PcsBuildPanel", "PCS Build features", "PCS_BuildFeatures")
 
         self.info = QtGui.QLabel()
         self.info.setWordWrap(True)
@@ -229,13 +225,6 @@ class BuildPanel:
         return self.result
 
     # -- task dialog protocol ---------------------------------------------------------------
-
-    def getStandardButtons(self):  # noqa: N802 - FreeCAD's name
-        return common.standard_buttons("Ok", "Cancel")
-
-    def show(self) -> None:
-        FreeCADGui.Control.showDialog(self)
-        self.shown = True
 
     def accept(self):
         """OK: build; the panel stays open when nothing could be built (see the report)."""

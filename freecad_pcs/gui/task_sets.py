@@ -57,7 +57,7 @@ def swatch(color: str, size: int = 16) -> QtGui.QIcon:
     return QtGui.QIcon(pixmap)
 
 
-class ChooseSetsPanel:
+class ChooseSetsPanel(common.TaskPanel):
     """Task panel of PCS_ChooseSets for one PcsAnalysis (``form``, ``accept``, ``reject``)."""
 
     def __init__(self, analysis):
@@ -78,11 +78,7 @@ class ChooseSetsPanel:
     # -- the form ---------------------------------------------------------------------------
 
     def _build_form(self):
-        form = QtGui.QWidget()
-        form.setObjectName("PcsChooseSetsPanel")
-        form.setWindowTitle("PCS Choose sets")
-        form.setWindowIcon(QtGui.QIcon(common.icon_path("PCS_ChooseSets")))
-        layout = QtGui.QVBoxLayout(form)
+        form, layout = common.task_form("PcsChooseSetsPanel", "PCS Choose sets", "PCS_ChooseSets")
 
         self.info = QtGui.QLabel()
         self.info.setWordWrap(True)
@@ -288,12 +284,8 @@ class ChooseSetsPanel:
 
     # -- task dialog protocol ---------------------------------------------------------------
 
-    def getStandardButtons(self):  # noqa: N802 - FreeCAD's name
-        return common.standard_buttons("Ok", "Cancel")
-
     def show(self) -> None:
-        FreeCADGui.Control.showDialog(self)
-        self.shown = True
+        super().show()
         QtCore.QTimer.singleShot(0, self._fit_width)  # the real fonts and style, once shown
 
     def accept(self):

@@ -3,7 +3,7 @@
 import os
 
 import FreeCADGui
-from pcs_testing import repo_root
+from pcs_testing import DocumentTestCase, repo_root
 from PySide import QtGui
 
 
@@ -18,3 +18,20 @@ def process_events():
     """Let FreeCAD and Qt handle what is queued (redraws, timers, deferred calls)."""
     FreeCADGui.updateGui()
     QtGui.QApplication.processEvents()
+
+
+class GuiDocumentTestCase(DocumentTestCase):
+    """A fresh document, no selection and no task panel open, before and after each test."""
+
+    def setUp(self):
+        super().setUp()
+        FreeCADGui.Selection.clearSelection()
+        self.assertFalse(FreeCADGui.Control.activeDialog(), "a task panel is still open")
+
+    def tearDown(self):
+        if FreeCADGui.Control.activeDialog():
+            FreeCADGui.Control.closeDialog()
+            process_events()
+        FreeCADGui.Selection.clearSelection()
+        super().tearDown()
+        process_events()

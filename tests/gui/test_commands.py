@@ -21,8 +21,8 @@ import FreeCAD
 import FreeCADGui
 import Mesh
 import numpy as np
-from gui_testing import process_events, screenshot_dir
-from pcs_testing import DocumentTestCase, with_alternative
+from gui_testing import GuiDocumentTestCase, process_events, screenshot_dir
+from pcs_testing import with_alternative
 from PySide import QtCore, QtGui
 
 from freecad_pcs.cad import make, objects
@@ -231,21 +231,6 @@ def analysis_with_sets(doc, mesh_obj, alternative=False):
     for obj in [analysis, *sets]:
         viewproviders.attach(obj)
     return analysis, sets
-
-
-class GuiDocumentTestCase(DocumentTestCase):
-    def setUp(self):
-        super().setUp()
-        FreeCADGui.Selection.clearSelection()
-        self.assertFalse(FreeCADGui.Control.activeDialog(), "a task panel is still open")
-
-    def tearDown(self):
-        if FreeCADGui.Control.activeDialog():
-            FreeCADGui.Control.closeDialog()
-            process_events()
-        FreeCADGui.Selection.clearSelection()
-        super().tearDown()
-        process_events()
 
 
 class TestAnalyze(GuiDocumentTestCase):

@@ -12,8 +12,7 @@ import json
 import re
 
 import FreeCADGui
-from gui_testing import process_events
-from pcs_testing import DocumentTestCase
+from gui_testing import GuiDocumentTestCase, process_events
 from test_commands import (ReportWatch, add_sample_mesh, analysis_with_sets, click_task_button,
                            colour_stats, is_active, object_names, save_tree, save_view,
                            save_widget)
@@ -28,24 +27,14 @@ def setUpModule():
     process_events()
 
 
-class ModelTestCase(DocumentTestCase):
+class ModelTestCase(GuiDocumentTestCase):
     def setUp(self):
         super().setUp()
-        FreeCADGui.Selection.clearSelection()
-        self.assertFalse(FreeCADGui.Control.activeDialog(), "a task panel is still open")
         self.mesh_obj = add_sample_mesh(self.doc)
         self.analysis, self.sets = analysis_with_sets(self.doc, self.mesh_obj)
         self.doc.clearUndos()
         self.features = model.model_features(self.analysis)
         self.assertGreaterEqual(len(self.features), 2, "the tee's model: base and boss")
-
-    def tearDown(self):
-        if FreeCADGui.Control.activeDialog():
-            FreeCADGui.Control.closeDialog()
-            process_events()
-        FreeCADGui.Selection.clearSelection()
-        super().tearDown()
-        process_events()
 
     def open_panel(self):
         from freecad_pcs.gui.task_build import open_build
