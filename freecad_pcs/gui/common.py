@@ -340,10 +340,29 @@ def task_form(object_name: str, title: str, command: str):
     return form, QtGui.QVBoxLayout(form)
 
 
+def table_widget(name: str, columns, tips, min_height: int):
+    """A read-only, row-selecting table with tooltips on its column headers."""
+    from PySide import QtGui
+
+    table = QtGui.QTableWidget(0, len(columns))
+    table.setObjectName(name)
+    table.setHorizontalHeaderLabels(list(columns))
+    for col, tip in enumerate(tips):
+        table.horizontalHeaderItem(col).setToolTip(tip)
+    table.verticalHeader().setVisible(False)
+    table.setSelectionBehavior(QtGui.QAbstractItemView.SelectRows)
+    table.setEditTriggers(QtGui.QAbstractItemView.NoEditTriggers)
+    table.setMinimumHeight(min_height)
+    table.horizontalHeader().setStretchLastSection(True)
+    return table
+
+
 class TaskPanel:
-    """What every PCS task panel shares: OK / Cancel, and ``show`` in the task view."""
+    """What every PCS task panel shares: OK / Cancel, ``show`` in the task view and a
+    ``_close`` that closes it once."""
 
     shown = False
+    _closed = False
 
     def getStandardButtons(self):  # noqa: N802 - FreeCAD's name
         return standard_buttons("Ok", "Cancel")
@@ -352,3 +371,11 @@ class TaskPanel:
         """Show this panel in the task view."""
         FreeCADGui.Control.showDialog(self)
         self.shown = True
+
+    def _close(self):
+        if self._closed:
+            return
+        self._closed = True
+        if self.shown:
+            self.shown = False
+            FreeCADGui.Control.closeDialog()

@@ -396,14 +396,6 @@ class AnalyzePanel(common.TaskPanel):
         except RuntimeError:  # the C++ widgets were deleted with the task dialog
             self._closed = True
 
-    def _close(self):
-        if self._closed:
-            return
-        self._closed = True
-        if self.shown:
-            self.shown = False
-            FreeCADGui.Control.closeDialog()
-
 
 def _kind_of(exc) -> str:
     from freecad_pcs.engine.types import Cancelled

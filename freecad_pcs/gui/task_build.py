@@ -98,16 +98,7 @@ class BuildPanel(common.TaskPanel):
         line.addWidget(self.combo, 1)
         layout.addLayout(line)
 
-        self.table = QtGui.QTableWidget(0, len(COLUMNS))
-        self.table.setObjectName("features")
-        self.table.setHorizontalHeaderLabels(list(COLUMNS))
-        for col, tip in enumerate(COLUMN_TIPS):
-            self.table.horizontalHeaderItem(col).setToolTip(tip)
-        self.table.verticalHeader().setVisible(False)
-        self.table.setSelectionBehavior(QtGui.QAbstractItemView.SelectRows)
-        self.table.setEditTriggers(QtGui.QAbstractItemView.NoEditTriggers)
-        self.table.setMinimumHeight(150)
-        self.table.horizontalHeader().setStretchLastSection(True)
+        self.table = common.table_widget("features", COLUMNS, COLUMN_TIPS, 150)
         self.table.itemChanged.connect(lambda _item: self._update_info())
         layout.addWidget(self.table, 1)
         return form
@@ -237,14 +228,6 @@ class BuildPanel(common.TaskPanel):
         """Cancel: nothing was changed."""
         self._close()
         return True
-
-    def _close(self):
-        if self._closed:
-            return
-        self._closed = True
-        if self.shown:
-            self.shown = False
-            FreeCADGui.Control.closeDialog()
 
 
 def _align_right():

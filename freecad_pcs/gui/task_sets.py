@@ -95,17 +95,8 @@ class ChooseSetsPanel(common.TaskPanel):
         line.addWidget(self.combo, 1)
         layout.addLayout(line)
 
-        self.table = QtGui.QTableWidget(0, len(COLUMNS))
-        self.table.setObjectName("sets")
-        self.table.setHorizontalHeaderLabels(list(COLUMNS))
-        for col, tip in enumerate(COLUMN_TIPS):
-            self.table.horizontalHeaderItem(col).setToolTip(tip)
-        self.table.verticalHeader().setVisible(False)
-        self.table.setSelectionBehavior(QtGui.QAbstractItemView.SelectRows)
-        self.table.setEditTriggers(QtGui.QAbstractItemView.NoEditTriggers)
-        self.table.setMinimumHeight(180)
+        self.table = common.table_widget("sets", COLUMNS, COLUMN_TIPS, 180)
         header = self.table.horizontalHeader()
-        header.setStretchLastSection(True)
         header.setMinimumSectionSize(24)
         self.table.itemChanged.connect(self._on_item_changed)
         self.table.itemSelectionChanged.connect(self._on_selection)
