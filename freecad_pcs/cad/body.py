@@ -321,9 +321,7 @@ def make_feature_sketch(doc, feature: dict, loops: list[dict], container=None,
     try:
         sk.Label = f"Sketch {name}"
         sk.Placement = geometry.plane_placement(feature["plane"])
-        drawn, circles = [], []
-        for loop in loops:
-            drawn.append(sketch.add_loop(sk, loop, complete=complete, circles=circles))
+        drawn = sketch.add_loops(sk, loops, complete=complete)
         info = {"drawn": drawn, **sketch.sketch_status(sk)}
         sk.addProperty("App::PropertyString", "PcsProfile", "PCS",
                        "What the loops were drawn as (freecad-pcs)")

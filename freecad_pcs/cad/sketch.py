@@ -213,6 +213,55 @@ def add_loop(sk, loop: dict, constrain: bool = True, complete: bool = True,
     return drawn
 
 
+def add_loops(sk, loops: list, constrain: bool = True, complete: bool = True) -> list:
+    """Draw several closed LOOPs into ``sk`` (:func:`add_loop` each); return what each became.
+
+    Each loop after the first is constrained alone in a scratch sketch, as :func:`add_loop`
+    does; here its constraints are carried over without solving the whole sketch after each
+    loop, and the sketch is solved once at the end (the loops share no constraint but
+    ``Equal`` radii, so the whole solves iff the loops do). A solve after every loop cost the
+    whole, growing sketch each time: 2.9 of 4.1 s for the octagonal pocket's 14 loops. If the
+    one solve fails or moves a point (more than :data:`SOLVER_TOLERANCE` of a loop's size),
+    the loops are drawn again one at a time, each checked, as before.
+    """
+    if len(loops) < 2 or not constrain:
+        circles: list = []
+        return [add_loop(sk, lp, constrain, complete, circles) for lp in loops]
+    n_geo, n_con = len(sk.Geometry), len(sk.Constraints)
+    key = id(sk)
+    _DEFERRED[key] = []
+    try:
+        circles = []
+        drawn = [add_loop(sk, lp, constrain, complete, circles) for lp in loops]
+        checks = _DEFERRED[key]
+    finally:
+        _DEFERRED.pop(key, None)
+    if not checks:
+        return drawn
+    before = _endpoints(sk)
+    if sk.solve() == 0:
+        after = _endpoints(sk)
+        if after.shape == before.shape:
+            moved = np.abs(after - before).max(axis=1) if len(before) else np.zeros(0)
+            ok = all(float(moved[a:b].max(initial=0.0)) <= tol for a, b, tol in checks)
+            if ok:
+                return drawn
+    FreeCAD.Console.PrintLog(f"{sk.Label}: the loops did not solve together; "
+                             "drawing them one at a time\n")
+    for k in reversed(range(n_con, len(sk.Constraints))):
+        sk.delConstraint(k)
+    for k in reversed(range(n_geo, len(sk.Geometry))):
+        sk.delGeometry(k)
+    sk.solve()
+    circles = []
+    return [add_loop(sk, lp, constrain, complete, circles) for lp in loops]
+
+
+#: Sketches whose loops are being carried over without a solve each (:func:`add_loops`):
+#: id -> [(first endpoint row, end row, tolerance) of each carried-over loop].
+_DEFERRED: dict = {}
+
+
 def _draw_long_polyline(sk, p: np.ndarray, constrain: bool, complete: bool) -> str:
     """Lines through the closed polyline ``p`` ((n, 2)); ``Block`` each (or join them)."""
     n = len(p)
@@ -477,6 +526,7 @@ def _try_many(sk, entries, before, size, record: list | None = None) -> list:
         return []
     if not _spend(sk):
         return list(entries)
+    entries = _at_current_points(sk, entries, SOLVER_TOLERANCE * size)
     if len(entries) == 1:
         return [] if _try(sk, entries[0], before, size, record) else list(entries)
     first = len(sk.Constraints)
@@ -491,12 +541,114 @@ def _try_many(sk, entries, before, size, record: list | None = None) -> list:
         if record is not None:
             record.extend(entries)
         return []
+    if status in (-2, -4) and indices == list(range(first, first + len(entries))):
+        kept = _drop_redundant(sk, first, len(entries))
+        if kept is not None:
+            if _shift(sk, before) <= SOLVER_TOLERANCE * size:
+                for index, k in enumerate(kept, start=first):
+                    if entries[k][0]:
+                        sk.renameConstraint(index, _unique_name(sk, entries[k][0]))
+                if record is not None:
+                    record.extend(entries[k] for k in kept)
+                left = set(kept)
+                return [e for k, e in enumerate(entries) if k not in left]
+        indices = list(range(first, len(sk.Constraints)))
     for index in sorted(indices, reverse=True):
         sk.delConstraint(index)
     sk.solve()
     half = len(entries) // 2
     return (_try_many(sk, entries[:half], before, size, record)
             + _try_many(sk, entries[half:], before, size, record))
+
+
+def _at_current_points(sk, entries, tol: float) -> list:
+    """Coordinates from the origin (``DistanceX`` / ``DistanceY`` to the root point) set to
+    where the solver has put their point, when that is within ``tol`` of the planned value.
+
+    The plan's coordinates are the measured junctions; joins and dimensions move them a
+    little. A coordinate the others already imply is then *redundant* at its current value
+    but *conflicting* at the measured one, and only redundancy is cheap to sort out
+    (:func:`_drop_redundant`).
+    """
+    out = []
+    for e in entries:
+        kind, args = e[1], e[2:]
+        if kind in ("DistanceX", "DistanceY") and len(args) == 5:
+            k = 0 if kind == "DistanceX" else 1
+            try:
+                if args[0] == -1 and args[1] == 1:
+                    value = float(sk.getPoint(args[2], args[3])[k])
+                elif args[2] == -1 and args[3] == 1:
+                    value = -float(sk.getPoint(args[0], args[1])[k])
+                else:
+                    value = None
+            except (ValueError, IndexError, RuntimeError):
+                value = None
+            if value is not None and value > 0 and abs(value - args[4]) <= tol:
+                e = (e[0], kind, *args[:4], value)
+        out.append(e)
+    return out
+
+
+#: Most rounds of :func:`_drop_redundant` (each is one solve; two were enough in every case seen).
+MAX_REDUNDANCY_ROUNDS = 8
+
+
+def _signature(c) -> tuple:
+    return (c.Type, c.First, c.FirstPos, c.Second, c.SecondPos, c.Third, c.ThirdPos,
+            round(float(c.Value), 12), c.Name)
+
+
+def _drop_redundant(sk, first: int, count: int) -> list | None:
+    """Let the solver remove the redundant ones among the last ``count`` constraints.
+
+    Called after ``sk.solve()`` said -2 (redundant) for the batch at ``first``. The solver
+    names redundant constraints, the later ones in order, so the batch's order is its
+    priority (dimensions before completion coordinates); ``autoRemoveRedundants`` deletes
+    them and the next solve may name more, until the sketch solves. This replaces bisection
+    (about two solves per redundant candidate: measured 1,638 solves, 12.8 s, for the
+    octagonal pocket's 14 loops) with a few solves per batch.
+
+    Returns
+    -------
+    list of int or None
+        Positions (into the batch) of the constraints left in ``sk``, in order; None when the
+        solver removed a constraint from before the batch or does not settle: then ``sk``
+        holds the earlier constraints as they were and whatever of the batch is left, and the
+        caller deletes the batch's remainder (from ``first`` on).
+    """
+    saved = sk.Constraints
+    before = [_signature(c) for c in saved]
+    status = -2
+    head = before[:first]
+    for _ in range(MAX_REDUNDANCY_ROUNDS):
+        sk.autoRemoveRedundants(True)
+        now = [_signature(c) for c in sk.Constraints]
+        if now[:first] != head:
+            # an earlier constraint went (not seen so far): put the earlier ones back as
+            # they were, without the batch
+            FreeCAD.Console.PrintLog(f"{sk.Label}: the solver dropped an earlier "
+                                     "constraint; trying the batch by halves\n")
+            for index in reversed(range(len(now))):
+                sk.delConstraint(index)
+            if first:
+                sk.addConstraint(saved[:first])
+            return None
+        status = sk.solve()
+        if status != -2:
+            break
+    if status != 0:
+        return None
+    # the batch's survivors, a subsequence of the batch
+    kept, k = [], 0
+    for sig in now[first:]:
+        while k < count and before[first + k] != sig:
+            k += 1
+        if k == count:
+            return None
+        kept.append(k)
+        k += 1
+    return kept
 
 
 def _unique_name(sk, name: str) -> str:
@@ -546,11 +698,19 @@ def _draw(sk, plan: _Plan, size: float, constrain: bool, complete: bool = False)
         else:
             entries.append((e[0], *_shifted(e[1:], offset)))
     n_geo, n_con = len(sk.Geometry), len(sk.Constraints)
+    rows = len(_endpoints(sk))
     for g in plan.geometry:
         sk.addGeometry(g, False)
     before = _endpoints(sk)
     if entries:
         sk.addConstraint([Sketcher.Constraint(e[1], *e[2:]) for e in entries])
+    deferred = _DEFERRED.get(id(sk))
+    if deferred is not None:  # checked by add_loops with one solve of the whole sketch
+        deferred.append((rows, len(before), SOLVER_TOLERANCE * size))
+        for k, e in enumerate(entries):
+            if e[0]:
+                sk.renameConstraint(n_con + k, _unique_name(sk, e[0]))
+        return drawn
     if sk.solve() == 0 and _shift(sk, before) <= SOLVER_TOLERANCE * size:
         for k, e in enumerate(entries):
             if e[0]:
