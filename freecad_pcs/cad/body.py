@@ -340,8 +340,14 @@ def _solid_volume(shape) -> float:
     return float(sum(s.Volume for s in shape.Solids))
 
 
-def _result_error(obj, before: float, role: str, single: bool) -> str | None:
-    """Why ``obj`` did not recompute to a good solid (volume changed by ``role``), or None."""
+def _result_error(obj, before: float, role: str, single: bool,
+                  check_valid: bool = True) -> str | None:
+    """Why ``obj`` did not recompute to a good solid (volume changed by ``role``), or None.
+
+    ``check_valid=False`` leaves out OCC's full shape check (``Shape.isValid``), which costs
+    more than the boolean itself on a many-faced solid (3.4 s a feature on the rocker arm):
+    a Body checks its tip once at the end instead (:func:`_drop_invalid`).
+    """
     if not obj.isValid():
         status = obj.getStatusString() if hasattr(obj, "getStatusString") else "invalid"
         return f"recompute failed: {status}"
@@ -349,7 +355,7 @@ def _result_error(obj, before: float, role: str, single: bool) -> str | None:
         shape = obj.Shape
         if shape.isNull():
             return "empty shape"
-        if not shape.isValid():
+        if check_valid and not shape.isValid():
             return "invalid shape"
         if not shape.Solids:
             return "no solid"
@@ -442,7 +448,7 @@ def _body_feature(doc, body, feature, loops, entry, volume, tip):
         if side is False:
             obj.Reversed = not obj.Reversed
             _recompute(doc)
-    error = _result_error(obj, volume, role, single=True)
+    error = _result_error(obj, volume, role, single=True, check_valid=False)
     if error is None:
         sk.Visibility = False
         entry["ok"] = True
@@ -483,7 +489,36 @@ def _build_body(doc, label, entries, on_feature=None):
         if entry["ok"]:
             tip = entry["object"]
         _notify(on_feature, "end", entry, feature)
+    _drop_invalid(doc, body, [e for _, e, _ in entries])
     return body
+
+
+def _drop_invalid(doc, body, entries) -> None:
+    """Check the Body's result once; while it is not a valid shape, remove the first built
+    feature whose shape is invalid (the Body relinks the next one) and recompute."""
+    for _ in range(len(entries)):
+        tip = body.Tip
+        try:
+            if tip is None or tip.Shape.isNull() or tip.Shape.isValid():
+                return
+        except (RuntimeError, Part.OCCError):
+            pass
+        built = [e for e in entries if e.get("ok") and e.get("object") is not None]
+        bad = None
+        for e in built:
+            try:
+                valid = e["object"].Shape.isValid()
+            except (RuntimeError, Part.OCCError):
+                valid = False
+            if not valid:
+                bad = e
+                break
+        if bad is None:
+            return
+        FreeCAD.Console.PrintWarning(f"PCS model: {bad['name']}: invalid shape; left out\n")
+        _remove(doc, [bad["object"], bad["sketch"]], body)
+        bad.update(object=None, sketch=None, ok=False, error="invalid shape")
+        _recompute(doc)
 
 
 def _try_body_feature(doc, body, feature, loops, entry, volume, tip):

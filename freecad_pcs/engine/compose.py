@@ -68,6 +68,10 @@ class ComposeParams:
     circle_tol: float = 0.01
     snap: bool = True
     snap_tol: float = 2e-5
+    #: A loop that is not lines and arcs (a scan, a free-form part) is simplified to within
+    #: this fraction of a grid cell: finer than the agreement can see, and each edge is a face
+    #: of the solid (the rocker arm's 200-400 point loops cost about 4 s of OCC per Pad).
+    free_simplify: float = 0.25
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -855,6 +859,7 @@ def _designer_form(seq, cands, dirs, body, params) -> list[dict]:
         joined.append(it)
     feats = []
     n_pad = n_pocket = 0
+    free_tol = params.free_simplify * float(np.min(body.grid.step))
     for k, it in enumerate(joined):
         c = it["c"]
         D = dirs[c.direction]
@@ -869,6 +874,8 @@ def _designer_form(seq, cands, dirs, body, params) -> list[dict]:
             except (ValueError, np.linalg.LinAlgError, FloatingPointError):
                 prim = None
             if prim is None:
+                if free_tol > 2e-4 * size:
+                    qs = simplify_loop(q, free_tol)
                 try:
                     prim = fit_primitive(qs, closed=True)
                 except (ValueError, np.linalg.LinAlgError, FloatingPointError):

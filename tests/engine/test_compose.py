@@ -272,3 +272,28 @@ def test_agreement_counts_overlapping_bodies_as_their_union():
     union.apply_translation((2.5, 0, 0))
     r = occupancy.agreement(v, f, union.vertices, union.faces)
     assert r["iou"] > 0.97
+
+
+def test_free_form_loops_are_simplified_to_a_fraction_of_a_grid_cell():
+    # a wavy (neither lines nor arcs) 400-point profile, extruded: its Pad's loop is thinned
+    # to within a quarter cell, which the agreement cannot see
+    t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+    r = 30 + 3 * np.sin(7 * t) + 1.5 * np.sin(13 * t)
+    prof = np.column_stack([r * np.cos(t), r * np.sin(t)])
+    v, f = arrays(mf.Manifold.extrude(mf.CrossSection([prof]), 10))
+    fine = composed(v, f, free_simplify=0.0)
+    coarse = composed(v, f)
+    n_fine = [len(lp["points2d"]) for ft in fine["bodies"][0]["features"] for lp in ft["loops"]]
+    n_coarse = [len(lp["points2d"]) for ft in coarse["bodies"][0]["features"]
+                for lp in ft["loops"]]
+    assert len(n_fine) == len(n_coarse) == 1
+    assert n_coarse[0] < 0.6 * n_fine[0]
+    assert coarse["iou"] > 0.97
+    assert abs(coarse["iou"] - fine["iou"]) < 0.005
+    # the thinned loop stays within the tolerance of the exact profile
+    loop = np.asarray(coarse["bodies"][0]["features"][0]["loops"][0]["points2d"])
+    area = 0.5 * abs(np.dot(loop[:, 0], np.roll(loop[:, 1], -1))
+                     - np.dot(loop[:, 1], np.roll(loop[:, 0], -1)))
+    exact = 0.5 * abs(np.dot(prof[:, 0], np.roll(prof[:, 1], -1))
+                      - np.dot(prof[:, 1], np.roll(prof[:, 0], -1)))
+    assert abs(area - exact) < 0.01 * exact

@@ -472,6 +472,74 @@ class TestOther(ModelCase):
         area = W * H - (4 - math.pi) * rc ** 2 - (30.0 * 10.0 + math.pi * 25.0)
         self.assertVolume(out["bodies"][0].Shape, area * T * 1e9)
 
+    def test_loops_solved_together_equal_loops_solved_one_by_one(self):
+        from freecad_pcs.cad import sketch
+
+        loops = [rounded_rect_loop(100.0, 60.0, 8.0), slot_loop((50.0, 30.0), 30.0, 4.0),
+                 circle_loop((15.0, 15.0), 3.0), circle_loop((85.0, 15.0), 3.0),
+                 poly_loop([(20, 40), (35, 40), (35, 50), (20, 50)])]
+        made = []
+        for together in (True, False):
+            sk = self.doc.addObject("Sketcher::SketchObject", "S")
+            if together:
+                drawn = sketch.add_loops(sk, loops)
+            else:
+                circles = []
+                drawn = [sketch.add_loop(sk, lp, circles=circles) for lp in loops]
+            self.assertEqual(sketch.sketch_status(sk), {"solve": 0, "fully_constrained": True})
+            made.append((drawn, sorted((c.Type, c.Name) for c in sk.Constraints),
+                         len(sk.Geometry)))
+        self.assertEqual(made[0], made[1])
+        self.assertIn(("Equal", ""), made[0][1])  # the second hole shares the first's radius
+
+    def test_an_invalid_result_is_found_once_at_the_end(self):
+        class Shape:
+            def __init__(self, valid):
+                self.valid = valid
+
+            def isNull(self):
+                return False
+
+            def isValid(self):
+                return self.valid
+
+        class Obj:
+            def __init__(self, name, valid):
+                self.Name, self.Shape = name, Shape(valid)
+
+        class Body:
+            def __init__(self, objs):
+                self.Group = list(objs)
+                self.Tip = objs[-1]
+
+            def removeObject(self, obj):
+                self.Group.remove(obj)
+                self.Tip = self.Group[-1]
+                # the features after the bad one are rebuilt on the good ones: valid again
+                for o in self.Group:
+                    o.Shape.valid = True
+
+        class Doc:
+            removed = []
+
+            def removeObject(self, name):
+                self.removed.append(name)
+
+            def recompute(self):
+                pass
+
+        objs = [Obj("A", True), Obj("B", False), Obj("C", False)]
+        sketches = [Obj(f"S{k}", True) for k in range(3)]
+        fake = Body(objs + [])
+        entries = [{"name": o.Name, "ok": True, "object": o, "sketch": s}
+                   for o, s in zip(objs, sketches)]
+        doc = Doc()
+        body._drop_invalid(doc, fake, entries)
+        self.assertEqual([e["ok"] for e in entries], [True, False, True])
+        self.assertEqual(entries[1]["error"], "invalid shape")
+        self.assertEqual(doc.removed, ["B", "S1"])
+        self.assertIs(fake.Tip, objs[2])
+
     def test_separate_solids_keep_the_largest_outline(self):
         # an island inside a hole and a second outline far away: a Body holds one solid
         loops = [rect_loop(0, 0, 50, 50), rect_loop(10, 10, 30, 30), rect_loop(20, 20, 10, 10),
