@@ -75,6 +75,16 @@ def run(name, model, n_seeds, n_baseline, per_seed=True):
            "index_s": t_index, "sections_s": t_fast, "ms_per_section": 1e3 * t_fast / len(secs),
            "naive_ms": 1e3 * naive, "pcs_per_naive": t_fast / len(secs) / naive,
            "mean_points": float(np.mean([len(s.points) for s in secs]))}
+    # what the user waits for: wall time with one process and with two (forked workers,
+    # the command line's default); the naive slice is one process's CPU time
+    t = time.perf_counter()
+    compute_sections(model, seeds, params, index=index)
+    row["wall1_s"] = time.perf_counter() - t
+    t = time.perf_counter()
+    two = compute_sections(model, seeds, params, index=index, workers=2)
+    row["wall2_s"] = time.perf_counter() - t
+    row["wall2_per_naive"] = row["wall2_s"] / len(secs) / naive
+    row["same_with_2"] = _agreement(secs, two)
     if per_seed:
         t = time.process_time()
         old = compute_sections(model, seeds, params, index=index, batched=False)
@@ -128,9 +138,10 @@ def main(argv=None):
                       seeds, base, per_seed))
     hdr = ("| mesh | faces | seeds | sections | stage s | ms/PCS | naive slice ms | "
            "PCS / naive slice | points/PCS | seed-by-seed s | speedup | same as seed-by-seed | "
-           "same as whole-mesh baseline |")
+           "same as whole-mesh baseline | wall s, 1 / 2 processes | "
+           "PCS / naive slice, 2 processes (wall) |")
     print(hdr)
-    print("|" + "---|" * 13, flush=True)
+    print("|" + "---|" * 15, flush=True)
     for name, make, seeds, base, per_seed in cases:
         model = make()
         r = run(name, model, seeds, base, per_seed)
@@ -138,7 +149,9 @@ def main(argv=None):
               f"{r['sections_s']:.2f} | {r['ms_per_section']:.2f} | {r['naive_ms']:.2f} | "
               f"{r['pcs_per_naive']:.2f} | {r['mean_points']:.0f} | {_fmt(r, 'per_seed_s')} | "
               f"{_fmt(r, 'speedup', '{:.2f}x')} | {_fmt(r, 'same_as_per_seed', '{:.0f}%', 100)} | "
-              f"{_fmt(r, 'same_as_baseline', '{:.0f}%', 100)} |", flush=True)
+              f"{_fmt(r, 'same_as_baseline', '{:.0f}%', 100)} | "
+              f"{r['wall1_s']:.2f} / {r['wall2_s']:.2f} | {r['wall2_per_naive']:.2f} |",
+              flush=True)
         del model
     return 0
 

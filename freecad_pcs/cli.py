@@ -107,7 +107,8 @@ def cmd_sections(args) -> int:
 
     _check_mesh_arg(args.mesh)
     _check_out(args.out)
-    params = AnalysisParams(n_seeds=args.seeds, random_state=args.random_seed)
+    params = AnalysisParams(n_seeds=args.seeds, random_state=args.random_seed,
+                            workers=AnalysisParams.command_line_workers())
     res, model = analyze_mesh(args.mesh, params, stop_after="sections")
     sections, timings = res.sections, res.timings
     res.to_json(args.out)
@@ -129,7 +130,8 @@ def run_analysis(mesh, out, plot=None, seeds=500, neighbors=10, dim=5, outlier_t
 
     params = AnalysisParams(n_seeds=seeds, neighbors=neighbors, dim=dim,
                             outlier_threshold=outlier_threshold, random_state=random_seed,
-                            min_set_share=min_set_percent / 100.0)
+                            min_set_share=min_set_percent / 100.0,
+                            workers=AnalysisParams.command_line_workers())
     result, model = analyze_mesh(mesh, params)
     if out:
         result.to_json(out)

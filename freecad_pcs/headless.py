@@ -200,7 +200,8 @@ def _run_engine_first(job: dict, tmp: str) -> dict | None:
     else:
         return None
     params = AnalysisParams(n_seeds=job["seeds"], random_state=job["random_seed"],
-                            compose=job.get("features", "body") != "sets")
+                            compose=job.get("features", "body") != "sets",
+                            workers=AnalysisParams.command_line_workers())
     try:
         result, _ = analyze_mesh(mesh_path, params)
     except MeshError as exc:

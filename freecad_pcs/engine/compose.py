@@ -38,9 +38,10 @@ The output is the MODEL block of ``docs/result-schema.md``.
 
 from __future__ import annotations
 
+import copy
 import logging
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 from scipy import sparse
@@ -727,7 +728,8 @@ def prepare_for_compose(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
 
 
 def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
-            cancel=None, extra_directions=(), residual: list | None = None) -> dict:
+            cancel=None, extra_directions=(), residual: list | None = None,
+            cache: dict | None = None) -> dict:
     """Compose the mesh's bodies from extrusion and revolution features; the MODEL block.
 
     Parameters
@@ -743,6 +745,11 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
     residual : list, optional
         Filled with one ``(k, 3)`` array per body: the grid points where the model and the
         mesh disagree (for a residual round of sections).
+    cache : dict, optional
+        Kept between calls on the same mesh and params (the residual rounds): each body's
+        grid and inside, and each direction's layers and candidates, are computed once; a
+        round then costs only its new directions and the selection (the rocker arm's three
+        calls spent two thirds of the stage recomputing directions already seen).
 
     Raises
     ------
@@ -768,7 +775,13 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
     total_inter, total_union = 0, 0
     for bi, shells in enumerate(groups):
         check()
-        body = _Body(v, f, shells, params)
+        body_key = ("body", bi)
+        if cache is not None and body_key in cache:
+            body = cache[body_key]
+        else:
+            body = _Body(v, f, shells, params)
+            if cache is not None:
+                cache[body_key] = body
         if not body.occ.any():
             log.info("body %d: no inside found (open shell?)", bi)
             if residual is not None:
@@ -783,17 +796,27 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
         dir_objs = []
         for k, dd in enumerate(dirs):
             check()
-            D = _Direction(k, dd["d"], body, params, dd["source"])
-            D.build_layers()
+            dir_key = ("direction", bi, tuple(np.asarray(dd["d"], dtype=float).round(12)))
+            if cache is not None and dir_key in cache:
+                D, own = cache[dir_key]
+                D.index = k
+                own = [replace(c, direction=k) for c in own]
+            else:
+                D = _Direction(k, dd["d"], body, params, dd["source"])
+                D.build_layers()
+                own = D.candidates()
+                rev = D.revolve_candidate(params)
+                if rev is not None:
+                    own.append(rev)
+                if cache is not None:
+                    cache[dir_key] = (D, own)
             dir_objs.append(D)
-            cands += D.candidates()
-            rev = D.revolve_candidate(params)
-            if rev is not None:
-                cands.append(rev)
+            cands += own
         seq, score, state = select_features(cands, body.occ, params)
         if residual is not None:
             residual.append(body.points[state != body.occ])
-        feats = _designer_form(seq, cands, dir_objs, body, params)
+        memo = cache.setdefault("loops", {}) if cache is not None else None
+        feats = _designer_form(seq, cands, dir_objs, body, params, memo)
         intent = snap_features(feats, body.diag, params.snap_tol) if params.snap else None
         feats_iou = score
         # by volume: every body has its own grid of about n_cells cells
@@ -813,8 +836,12 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
             "params": params.as_dict(), "seconds": time.perf_counter() - t_start}
 
 
-def _designer_form(seq, cands, dirs, body, params) -> list[dict]:
-    """FEATURE dicts in build order; through-holes into the base sketch, equal pockets joined."""
+def _designer_form(seq, cands, dirs, body, params, memo: dict | None = None) -> list[dict]:
+    """FEATURE dicts in build order; through-holes into the base sketch, equal pockets joined.
+
+    ``memo`` keeps each loop's simplified points and primitive between calls (the residual
+    rounds select mostly the same loops again; their segmentation was a third of the stage).
+    """
     from freecad_pcs.engine.profiles import fit_primitive
     from freecad_pcs.engine.segment import segment_loop
 
@@ -866,6 +893,10 @@ def _designer_form(seq, cands, dirs, body, params) -> list[dict]:
         size = D.size
         loops = []
         for q in it["loops"]:
+            key = (q.shape, q.tobytes(), size, free_tol)
+            if memo is not None and key in memo:
+                loops.append(copy.deepcopy(memo[key]))
+                continue
             qs = simplify_loop(q, 2e-4 * size)
             prim = None
             try:
@@ -881,6 +912,8 @@ def _designer_form(seq, cands, dirs, body, params) -> list[dict]:
                 except (ValueError, np.linalg.LinAlgError, FloatingPointError):
                     prim = None
             loops.append({"points2d": qs.tolist(), "primitive": prim})
+            if memo is not None:
+                memo[key] = copy.deepcopy(loops[-1])
         if c.kind == "extrude":
             origin = c.t0 * D.d
             plane = {"origin": origin.tolist(), "normal": D.d.tolist(), "xdir": D.e1.tolist()}

@@ -9,6 +9,7 @@ Returns one :class:`~freecad_pcs.engine.resultio.PcsResult`.
 from __future__ import annotations
 
 import logging
+import os
 import time
 from dataclasses import asdict, dataclass, field
 
@@ -52,6 +53,21 @@ class AnalysisParams:
     compose_params: ComposeParams = field(default_factory=ComposeParams)
     residual_rounds: int = 2
     residual_seeds: int = 150
+    #: Processes for the sections (``compute_sections(workers=)``): how the run is done, not
+    #: what it computes (the result is the same), so it is not written to result.json. The
+    #: command line uses up to 2; FreeCAD's GUI 1.
+    workers: int = 1
+
+    @staticmethod
+    def command_line_workers() -> int:
+        """Processes a command-line run uses: ``PCS_WORKERS`` if set, else up to 2 cores."""
+        env = os.environ.get("PCS_WORKERS", "").strip()
+        if env:
+            try:
+                return max(1, int(env))
+            except ValueError:
+                raise ValueError(f"PCS_WORKERS must be a whole number, got {env!r}") from None
+        return max(1, min(2, os.cpu_count() or 1))
 
     def resolved_threshold(self) -> float:
         if self.outlier_threshold is not None:
@@ -60,6 +76,7 @@ class AnalysisParams:
 
     def as_dict(self) -> dict:
         d = asdict(self)
+        d.pop("workers", None)
         d["outlier_threshold"] = self.resolved_threshold()
         d["similarity"] = self.similarity_params().as_dict()
         d["sections"] = self.sections.as_dict()
@@ -152,7 +169,7 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
 
     clock.start("sections")
     sections = compute_sections(model, seeds, params.sections, progress=clock.sub("sections"),
-                                cancel=cancel)
+                                cancel=cancel, workers=params.workers)
     clock.stop()
     n = len(sections)
     result = PcsResult(mesh=model.info(), params=params.as_dict(), sections=sections)
@@ -337,8 +354,10 @@ def _compose(result, model, raw, params, clock) -> None:
         v, f = model.vertices, model.faces
     cp = params.compose_params
     residual: list = []
+    cache: dict = {}  # bodies and directions, shared by the rounds
     try:
-        best = compose(v, f, result.sets, cp, cancel=clock.cancel, residual=residual)
+        best = compose(v, f, result.sets, cp, cancel=clock.cancel, residual=residual,
+                       cache=cache)
     except Cancelled:
         raise
     except Exception as exc:  # noqa: BLE001 - the sections and sets stay; the sets can be built
@@ -360,7 +379,7 @@ def _compose(result, model, raw, params, clock) -> None:
             break
         res2: list = []
         trial = compose(v, f, result.sets, cp, cancel=clock.cancel,
-                        extra_directions=extra + new, residual=res2)
+                        extra_directions=extra + new, residual=res2, cache=cache)
         kept = trial["iou"] > best["iou"] + cp.feature_cost
         rounds.append({"round": r + 1, "faces": n_faces, "directions": len(new),
                        "iou_before": best["iou"], "iou_after": trial["iou"], "kept": kept})
@@ -392,7 +411,8 @@ def _residual_directions(model, residual, params, round_no, cancel):
     n_seeds = int(min(params.residual_seeds, max(10, len(faces) // 2)))
     seeds = select_seeds(model, n_seeds, params.random_state + 1 + round_no,
                          roi_faces=faces.tolist())
-    secs = compute_sections(model, seeds, params.sections, cancel=cancel)
+    secs = compute_sections(model, seeds, params.sections, cancel=cancel,
+                            workers=params.workers)
     normals = np.array([s.normal for s in secs if s.closed or len(s.points) >= 6])
     out = []
     if len(normals):

@@ -561,8 +561,8 @@ def compute_section(index: SlicingIndex, model: MeshModel, seed: int,
 
 
 def compute_sections(model: MeshModel, seeds, params: SectionParams | None = None,
-                     progress=None, cancel=None, index=None, batched: bool = True
-                     ) -> list[Section]:
+                     progress=None, cancel=None, index=None, batched: bool = True,
+                     workers: int = 1) -> list[Section]:
     """PCS for every seed (Algorithm 1). Seeds that give no section are skipped.
 
     Parameters
@@ -575,6 +575,12 @@ def compute_sections(model: MeshModel, seeds, params: SectionParams | None = Non
         With a :class:`SlicingIndex`, iterate all seeds' planes in lock step
         (:func:`iterate_planes`, the default); False runs :func:`compute_section` seed by seed
         (the same sections, at a few hundred numpy calls per slice).
+    workers : int
+        Processes for the batched iteration (:func:`_sections_forked`): the seeds are split
+        in contiguous parts, one iterated here and the others in forked children, and the
+        sections come back in seed order, the same as with one. Only where ``fork`` exists and
+        the caller is a plain process (the command line, not FreeCAD's GUI, whose threads a
+        fork would copy half-way); 1 (the default) forks nothing.
     """
     from freecad_pcs.engine.types import Cancelled
 
@@ -585,7 +591,10 @@ def compute_sections(model: MeshModel, seeds, params: SectionParams | None = Non
     out: list[Section] = []
     t0 = time.perf_counter()
     if isinstance(index, SlicingIndex) and batched:
-        out = _sections_batched(index, model, seeds, params, progress, cancel)
+        if workers > 1 and len(seeds) >= FORK_MIN_SEEDS and _can_fork():
+            out = _sections_forked(index, model, seeds, params, progress, cancel, workers)
+        else:
+            out = _sections_batched(index, model, seeds, params, progress, cancel)
         log.info("%d sections from %d seeds in %.2f s", len(out), len(seeds),
                  time.perf_counter() - t0)
         return out
@@ -1291,4 +1300,94 @@ def _sections_batched(index, model, seeds, params, progress, cancel) -> list[Sec
                            normal=best.n.copy(), points=pts, normals=nr,
                            closed=bool(best.closed), gauss_fit_error=float(best.error),
                            iterations=int(best.iterations), start_plane=which))
+    return out
+
+
+# ----------------------------------------------------------------------------- worker processes
+
+#: Fewer seeds than this are iterated in one process (a fork costs about 10-20 ms).
+FORK_MIN_SEEDS = 64
+
+_FORK_JOB: dict = {}
+
+
+def _can_fork() -> bool:
+    import multiprocessing
+
+    return "fork" in multiprocessing.get_all_start_methods()
+
+
+def _fork_child(conn, lo: int, hi: int) -> None:
+    """In a forked child: the sections of seeds ``lo:hi`` of the job the parent set up."""
+    job = _FORK_JOB
+    try:
+        out = _sections_batched(job["index"], job["model"], job["seeds"][lo:hi],
+                                job["params"], None, None)
+        conn.send(("ok", out))
+    except BaseException as exc:  # noqa: BLE001 - reported to the parent, which raises
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+    finally:
+        conn.close()
+
+
+def _sections_forked(index, model, seeds, params, progress, cancel, workers) -> list[Section]:
+    """:func:`_sections_batched` over ``workers`` processes; the same sections, in order.
+
+    Each seed's planes are iterated independently of the others (lock step only shares the
+    numpy calls), so splitting the seeds changes nothing but the time. The children inherit
+    the mesh and its slicing index by ``fork`` (nothing is pickled but the sections coming
+    back); the parent iterates the first part itself, with progress and cancel, and ends the
+    children when cancelled.
+    """
+    import multiprocessing
+    import warnings
+
+    from freecad_pcs.engine.types import Cancelled
+
+    ctx = multiprocessing.get_context("fork")
+    n = len(seeds)
+    workers = int(min(workers, max(1, n // (FORK_MIN_SEEDS // 2))))
+    bounds = np.linspace(0, n, workers + 1).round().astype(int)
+    _FORK_JOB.update(index=index, model=model, seeds=seeds, params=params)
+    children = []
+    try:
+        with warnings.catch_warnings():
+            # Python 3.12+ warns on fork in a process with threads (BLAS); the child only
+            # runs numpy on its own copy and sends its result back
+            warnings.simplefilter("ignore", DeprecationWarning)
+            for k in range(1, workers):
+                recv, send = ctx.Pipe(duplex=False)
+                proc = ctx.Process(target=_fork_child, args=(send, int(bounds[k]),
+                                                             int(bounds[k + 1])), daemon=True)
+                proc.start()
+                send.close()
+                children.append((proc, recv))
+        # the parts run at about the same pace: the first one's progress stands for all
+        first = _sections_batched(index, model, seeds[:bounds[1]], params, progress, cancel)
+        parts = [first]
+        for proc, recv in children:
+            while not recv.poll(0.05):
+                if cancel is not None and cancel():
+                    raise Cancelled("cancelled during sections")
+                if not proc.is_alive() and not recv.poll(0):
+                    raise RuntimeError(f"a sections worker died (exit {proc.exitcode})")
+            status, payload = recv.recv()
+            if status != "ok":
+                raise RuntimeError(f"a sections worker failed: {payload}")
+            parts.append(payload)
+    finally:
+        _FORK_JOB.clear()
+        for proc, recv in children:
+            recv.close()
+            if proc.is_alive():
+                proc.terminate()
+            proc.join(1.0)
+    from dataclasses import replace
+
+    out = []
+    for part_secs in parts:
+        for sec in part_secs:
+            out.append(sec if sec.id == len(out) else replace(sec, id=len(out)))
+    if progress is not None:
+        progress(n, n)
     return out

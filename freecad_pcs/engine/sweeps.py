@@ -627,7 +627,14 @@ class _SetGeometry:
         idx = self.order[np.isin(self.order, self.path_idx)]
         C, N = self.C[idx], self.N[idx]
         self.circle = _fit_circle_path(C, N, self.tol)
-        self.helix = _fit_helix_path(C, N, self.tol, self.circle)
+        if self.straight:
+            # a straight path is a line whatever a helix fit says (:meth:`classify`), and
+            # the fit (two Levenberg-Marquardt runs) was half of this stage on CAD parts
+            self.helix = {"ok": False, "rms": None, "radius": None, "pitch": None,
+                          "turns": None, "rise": None, "axis": None, "handedness": None,
+                          "skipped": "straight path"}
+        else:
+            self.helix = _fit_helix_path(C, N, self.tol, self.circle)
         self.evidence["line"] = self.line
         self.evidence["circle"] = {k: v for k, v in self.circle.items() if k != "frame"}
         self.evidence["helix"] = {k: v for k, v in self.helix.items() if k != "frame"}

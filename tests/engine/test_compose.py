@@ -297,3 +297,21 @@ def test_free_form_loops_are_simplified_to_a_fraction_of_a_grid_cell():
     exact = 0.5 * abs(np.dot(prof[:, 0], np.roll(prof[:, 1], -1))
                       - np.dot(prof[:, 1], np.roll(prof[:, 0], -1)))
     assert abs(area - exact) < 0.01 * exact
+
+
+def test_a_cache_shared_by_calls_gives_the_same_model():
+    v, f = compose.prepare_for_compose(*plate_part())
+    params = compose.ComposeParams()
+    plain = compose.compose(v, f, params=params)
+    cache = {}
+    first = compose.compose(v, f, params=params, cache=cache)
+    assert any(k[0] == "direction" for k in cache) and ("body", 0) in cache
+    # a second call with one more direction reuses the others (and their candidates)
+    extra = [(np.array([0.0, 0.6, 0.8]), "residual round 1")]
+    again = compose.compose(v, f, params=params, cache=cache, extra_directions=extra)
+    fresh = compose.compose(v, f, params=params, extra_directions=extra)
+    for a, b in ((plain, first), (again, fresh)):
+        a, b = dict(a), dict(b)
+        a.pop("seconds"), b.pop("seconds")
+        assert json.dumps(a, sort_keys=True, default=str) == json.dumps(
+            b, sort_keys=True, default=str)

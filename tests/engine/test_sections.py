@@ -255,3 +255,37 @@ def test_batched_sections_match_seed_by_seed(sample_cache):
                and s.closed == bs[s.seed_vertex].closed
                and len(s.points) == len(bs[s.seed_vertex].points))
     assert same >= 0.95 * len(b)
+
+
+def test_two_worker_processes_give_the_same_sections(sample_cache):
+    m = meshprep.from_trimesh(sample_cache("box_cylinders", noise=0.001).mesh)
+    seeds = select_seeds(m, 200, 0)
+    one = sc.compute_sections(m, seeds)
+    seen = []
+    two = sc.compute_sections(m, seeds, workers=2, progress=lambda d, t: seen.append(d / t))
+    assert [s.id for s in two] == list(range(len(two)))
+    assert len(one) == len(two)
+    for a, b in zip(one, two):
+        assert a.seed_vertex == b.seed_vertex
+        np.testing.assert_array_equal(a.points, b.points)
+        np.testing.assert_array_equal(a.normal, b.normal)
+        assert a.closed == b.closed and a.start_plane == b.start_plane
+    assert seen and seen[-1] == 1.0 and all(0 <= x <= 1 for x in seen)
+
+
+def test_cancel_ends_the_worker_processes(sample_cache):
+    import multiprocessing
+
+    from freecad_pcs.engine.types import Cancelled
+
+    m = meshprep.from_trimesh(sample_cache("box_cylinders", noise=0.001).mesh)
+    seeds = select_seeds(m, 200, 0)
+    calls = []
+
+    def cancel():
+        calls.append(1)
+        return len(calls) > 2
+
+    with pytest.raises(Cancelled):
+        sc.compute_sections(m, seeds, workers=2, cancel=cancel)
+    assert not multiprocessing.active_children()
