@@ -207,7 +207,7 @@ def _run_engine_first(job: dict, tmp: str) -> dict | None:
     except MeshError as exc:
         return {"exit": EXIT_BAD_INPUT, "error": str(exc)}
     path = os.path.join(tmp, "engine-result.json")
-    result.to_json(path)
+    result.to_json(path, indent=None)
     job["engine_result"] = path
     job["engine_seconds"] = time.perf_counter() - t
     return None

@@ -75,8 +75,15 @@ class PcsResult:
             doc["timings"] = {k: round(float(v), 4) for k, v in self.timings.items()}
         return doc
 
-    def to_json(self, path=None, include_timings: bool = True) -> str:
-        text = json.dumps(self.to_dict(include_timings), indent=1, allow_nan=False)
+    def to_json(self, path=None, include_timings: bool = True, indent: int | None = 1) -> str:
+        """The result as JSON text (written to ``path`` if given).
+
+        ``indent=None`` writes it compactly, about 3x faster (Python's C encoder works only
+        without indentation): for files read by programs, such as the engine's result that
+        ``reconstruct`` hands to freecadcmd.
+        """
+        text = json.dumps(self.to_dict(include_timings), indent=indent, allow_nan=False,
+                          separators=None if indent is not None else (",", ":"))
         if path is not None:
             with open(path, "w", encoding="utf-8") as fh:
                 fh.write(text)
@@ -120,9 +127,23 @@ def section_to_dict(s: Section, outlier: bool = False, set_id: int = -1) -> dict
         "start_plane": s.start_plane,
         "outlier": bool(outlier),
         "set": int(set_id),
-        "points": [_vec(p, 8) for p in s.points],
-        "normals": [_vec(p, 5) for p in s.normals],
+        "points": _rows(s.points, 8),
+        "normals": _rows(s.normals, 5),
     }
+
+
+def _rows(a, digits: int) -> list:
+    """``[_vec(row, digits) for row in a]`` for a (n, k) array, formatted in one pass.
+
+    The same numbers (``%g`` text parsed back, as :func:`_num` does one by one) at about a
+    third of the cost: section points are most of a result file.
+    """
+    a = np.asarray(a, dtype=np.float64)
+    if a.ndim != 2 or not len(a) or not np.isfinite(a).all():
+        return [_vec(p, digits) for p in a]
+    flat = a.ravel().tolist()
+    text = (f"%.{digits}g " * len(flat)) % tuple(flat)
+    return np.array(text.split(), dtype=np.float64).reshape(a.shape).tolist()
 
 
 def section_from_dict(d: dict) -> Section:

@@ -406,3 +406,18 @@ def test_cli_bad_arguments_exit_2(tmp_path):
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
     r = _cli("analyze", "x.stl", "--min-set-percent", "120")
     assert r.returncode == 2 and "0..100" in r.stderr
+
+
+def test_compact_result_json_holds_the_same_numbers(analysed):
+    import json
+
+    _, result, _ = analysed("tee")
+    compact, indented = result.to_json(indent=None), result.to_json()
+    assert len(compact) < len(indented)
+    assert json.loads(compact) == json.loads(indented)
+    # the one-pass row formatter gives the numbers the per-number one gives
+    from freecad_pcs.engine import resultio
+
+    rows = np.array([[1.23456789123, -0.000123456789, 5e-12], [1e20, 3.0, -7.25]])
+    assert resultio._rows(rows, 8) == [resultio._vec(r, 8) for r in rows]
+    assert resultio._rows(np.array([[np.nan, 1.0]]), 5) == [[None, 1.0]]
