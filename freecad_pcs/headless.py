@@ -118,11 +118,15 @@ def _dispatch(job: dict) -> int:
         outcome = run_job_here(job)
     else:
         tmp = tempfile.mkdtemp(prefix="pcs-engine-")
+        pre = _prestart() if job["task"] in ("reconstruct", "demo") else None
         try:
             outcome = _run_engine_first(job, tmp)
             if outcome is None:
-                outcome = run_job_in_freecadcmd(job)
+                outcome = run_job_in_freecadcmd(job, pre)
+                pre = None
         finally:
+            if pre is not None:
+                pre.discard()
             shutil.rmtree(tmp, ignore_errors=True)
     code = int(outcome.get("exit", EXIT_INTERNAL))
     if code != EXIT_OK:
@@ -223,6 +227,25 @@ if not _done:
     _pcs_done = True
     _job = {}
     try:
+        if not os.path.exists(os.environ["PCS_HEADLESS_JOB"]):
+            # started before the engine finished: load FreeCAD's modules and ours meanwhile,
+            # then wait for the job (or for the parent to end)
+            import time as _time
+            _ppid = os.getppid()
+            try:
+                import FreeCAD, Part, Mesh, MeshPart, Sketcher, PartDesign  # noqa: F401
+                if os.environ.get("PCS_REPO") and os.environ["PCS_REPO"] not in sys.path:
+                    sys.path.insert(0, os.environ["PCS_REPO"])
+                from freecad_pcs.cad.env import ensure_engine_path
+                ensure_engine_path()
+                from freecad_pcs.cad import body, build, make, model, objects  # noqa: F401
+                from freecad_pcs import headless  # noqa: F401
+            except BaseException:
+                pass
+            while not os.path.exists(os.environ["PCS_HEADLESS_JOB"]):
+                if os.getppid() != _ppid:
+                    os._exit(0)
+                _time.sleep(0.02)
         with open(os.environ["PCS_HEADLESS_JOB"], encoding="utf-8") as _fh:
             _job = json.load(_fh)
         if _job["repo"] not in sys.path:
@@ -250,18 +273,66 @@ def _repo_root() -> str:
     return os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def run_job_in_freecadcmd(job: dict) -> dict:
-    """Run ``job`` in a freecadcmd child process; return its outcome (the result file)."""
+class _Prestarted:
+    """A freecadcmd started before the engine ran, loading FreeCAD while the engine works.
+
+    It waits for its job file (:data:`BOOTSTRAP`); :meth:`discard` ends it when there is no
+    job after all (bad input, an engine error). On two cores this hides freecadcmd's start
+    (about 0.8 s: FreeCAD, Part, PartDesign, Sketcher and our modules) behind the engine.
+    """
+
+    def __init__(self, exe: str):
+        self.exe = exe
+        self.tmp = tempfile.mkdtemp(prefix="pcs-headless-")
+        self.job_path = os.path.join(self.tmp, "job.json")
+        self.env = _freecadcmd_env(self.tmp, self.job_path)
+        self.script = _write_bootstrap(self.tmp)
+        self.proc = subprocess.Popen(
+            [exe, self.script], env=self.env, cwd=self.tmp, stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+
+    def discard(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+        try:
+            self.proc.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            pass
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+def _prestart():
+    """A :class:`_Prestarted` freecadcmd, or None (none found, or ``PCS_PRESTART=0``)."""
+    if os.environ.get("PCS_PRESTART", "1") == "0":
+        return None
     from freecad_pcs.cad.env import find_freecadcmd
 
     exe = find_freecadcmd()
+    if exe is None:
+        return None
+    try:
+        return _Prestarted(exe)
+    except OSError as exc:
+        log.info("could not start %s early: %s", exe, exc)
+        return None
+
+
+def run_job_in_freecadcmd(job: dict, pre: _Prestarted | None = None) -> dict:
+    """Run ``job`` in a freecadcmd child process; return its outcome (the result file).
+
+    ``pre``: a freecadcmd already started (:func:`_prestart`), used for the first attempt.
+    """
+    from freecad_pcs.cad.env import find_freecadcmd
+
+    exe = pre.exe if pre is not None else find_freecadcmd()
     if exe is None:
         return {"exit": EXIT_BAD_INPUT, "error": INSTALL_HINT}
     job = dict(job)
     skipped = list(job.get("skip_features") or [])
     for attempt in range(MAX_BUILD_RETRIES + 1):
         job["skip_features"] = skipped
-        outcome, crashed_on = _run_freecadcmd_once(exe, job)
+        outcome, crashed_on = _run_freecadcmd_once(exe, job, pre)
+        pre = None
         if crashed_on is None or attempt == MAX_BUILD_RETRIES:
             if skipped and outcome.get("report") is not None:
                 outcome["report"].setdefault("warnings", []).extend(
@@ -273,40 +344,68 @@ def run_job_in_freecadcmd(job: dict) -> dict:
     return outcome
 
 
-def _run_freecadcmd_once(exe, job: dict):
+def _freecadcmd_env(tmp: str, job_path: str) -> dict:
+    """freecadcmd's environment: a private home in ``tmp``, the repo on PYTHONPATH."""
+    home = os.path.join(tmp, "home")
+    os.makedirs(home, exist_ok=True)
+    env = dict(os.environ)
+    for name in ("FREECAD_USER_HOME", "FREECAD_USER_DATA", "FREECAD_USER_CONFIG"):
+        env.pop(name, None)
+    repo = _repo_root()
+    env.update({
+        JOB_ENV: job_path, "PCS_REPO": repo, "HOME": home,
+        "XDG_CONFIG_HOME": os.path.join(home, ".config"),
+        "XDG_DATA_HOME": os.path.join(home, ".local", "share"),
+        "XDG_CACHE_HOME": os.path.join(home, ".cache"), "MPLBACKEND": "Agg",
+        "PYTHONPATH": os.pathsep.join(
+            [repo] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]),
+    })
+    return env
+
+
+def _write_bootstrap(tmp: str) -> str:
+    script = os.path.join(tmp, "pcs_headless_bootstrap.py")
+    with open(script, "w", encoding="utf-8") as fh:
+        fh.write(BOOTSTRAP)
+    return script
+
+
+def _run_freecadcmd_once(exe, job: dict, pre: _Prestarted | None = None):
     """One freecadcmd run: ``(outcome, crashed_on)``; ``crashed_on`` is ``[body, feature,
-    name]`` of the feature being built when the process died without a result, else None."""
-    tmp = tempfile.mkdtemp(prefix="pcs-headless-")
+    name]`` of the feature being built when the process died without a result, else None.
+
+    With ``pre`` the already started freecadcmd gets the job (its output is captured)."""
+    tmp = pre.tmp if pre is not None else tempfile.mkdtemp(prefix="pcs-headless-")
     try:
         job = {**job, "repo": _repo_root(), "result": os.path.join(tmp, "result.json"),
                "progress": os.path.join(tmp, "progress.jsonl")}
         job_path = os.path.join(tmp, "job.json")
-        with open(job_path, "w", encoding="utf-8") as fh:
+        with open(job_path + ".tmp", "w", encoding="utf-8") as fh:
             json.dump(job, fh)
-        script = os.path.join(tmp, "pcs_headless_bootstrap.py")
-        with open(script, "w", encoding="utf-8") as fh:
-            fh.write(BOOTSTRAP)
-        home = os.path.join(tmp, "home")
-        os.makedirs(home)
-        env = dict(os.environ)
-        for name in ("FREECAD_USER_HOME", "FREECAD_USER_DATA", "FREECAD_USER_CONFIG"):
-            env.pop(name, None)
-        env.update({
-            JOB_ENV: job_path, "HOME": home, "XDG_CONFIG_HOME": os.path.join(home, ".config"),
-            "XDG_DATA_HOME": os.path.join(home, ".local", "share"),
-            "XDG_CACHE_HOME": os.path.join(home, ".cache"), "MPLBACKEND": "Agg",
-            "PYTHONPATH": os.pathsep.join(
-                [job["repo"]] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]),
-        })
+        os.replace(job_path + ".tmp", job_path)  # a prestarted freecadcmd reads it whole
         timeout = os.environ.get("PCS_HEADLESS_TIMEOUT")
         verbose = bool(job.get("verbose"))
-        log.info("running %s %s", exe, script)
         try:
-            proc = subprocess.run(
-                [exe, script], env=env, cwd=tmp, stdin=subprocess.DEVNULL,
-                stdout=None if verbose else subprocess.PIPE,
-                stderr=None if verbose else subprocess.STDOUT,
-                timeout=float(timeout) if timeout else None, check=False)
+            if pre is not None:
+                log.info("job handed to the freecadcmd started early (%s)", exe)
+                try:
+                    out, _ = pre.proc.communicate(timeout=float(timeout) if timeout else None)
+                except subprocess.TimeoutExpired:
+                    pre.proc.kill()
+                    pre.proc.communicate()
+                    raise
+                if verbose and out:
+                    sys.stderr.write(out.decode("utf-8", "replace"))
+                proc = subprocess.CompletedProcess(pre.proc.args, pre.proc.returncode, out)
+            else:
+                env = _freecadcmd_env(tmp, job_path)
+                script = _write_bootstrap(tmp)
+                log.info("running %s %s", exe, script)
+                proc = subprocess.run(
+                    [exe, script], env=env, cwd=tmp, stdin=subprocess.DEVNULL,
+                    stdout=None if verbose else subprocess.PIPE,
+                    stderr=None if verbose else subprocess.STDOUT,
+                    timeout=float(timeout) if timeout else None, check=False)
         except subprocess.TimeoutExpired:
             return {"exit": EXIT_INTERNAL,
                     "error": f"freecadcmd timed out after {timeout} s"}, None

@@ -483,3 +483,23 @@ class TestHeadless(unittest.TestCase):
         self.assertEqual(bad["exit"], 2)
         self.assertIn("not found", bad["error"])
         print(f"\n    freecadcmd child jobs: {time.perf_counter() - began:.1f} s", end=" ")
+
+    def test_reconstruct_in_a_freecadcmd_started_early(self):
+        from freecad_pcs import headless
+
+        out = os.path.join(self.tmp, "early.FCStd")
+        job = {"task": "reconstruct", "mesh": self.stl, "out": out, "step": None,
+               "report": os.path.join(self.tmp, "early.json"), "seeds": 40, "random_seed": 0}
+        pre = headless._prestart()
+        self.assertIsNotNone(pre)
+        time.sleep(0.5)  # it is loading FreeCAD and waiting for its job
+        self.assertIsNone(pre.proc.poll())
+        outcome = headless.run_job_in_freecadcmd(job, pre)
+        self.assertEqual(outcome["exit"], 0, outcome.get("error"))
+        self.assertTrue(os.path.isfile(out))
+        self.assertFalse(os.path.exists(pre.tmp))
+        # no job after all (the engine failed): it is ended and leaves nothing behind
+        unused = headless._prestart()
+        unused.discard()
+        self.assertIsNotNone(unused.proc.returncode)
+        self.assertFalse(os.path.exists(unused.tmp))
