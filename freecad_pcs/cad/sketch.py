@@ -4,10 +4,13 @@ A ``circle`` primitive becomes one circle with a ``Radius`` constraint and a fix
 (``CenterX``/``CenterY`` distances from the sketch origin, or coincidence with an axis when a
 coordinate is zero). A ``polygon`` primitive becomes lines and arcs joined by ``Coincident``
 constraints (``Tangent`` where a line runs smoothly into an arc, as in a slot),
-``Horizontal``/``Vertical`` lines where they are, a ``Radius<k>`` on every arc (``Radius`` when
-there is one) and the first vertex fixed; a ``rectangle`` gets ``Width`` and ``Height``
-distance constraints (and perpendicular sides when it is turned in its plane), so it is fully
-constrained. Anything else is one B-spline: the engine's poles/knots/multiplicities when
+``Horizontal``/``Vertical`` lines where they are, ``Parallel`` / ``Perpendicular`` between
+turned lines that are, one ``Radius<k>`` per distinct arc radius (``Radius`` when there is one)
+with ``Equal`` for the other arcs of that radius (a rounded rectangle's four corners change
+together); a ``rectangle`` gets ``Width`` and ``Height`` distance constraints (and
+perpendicular sides when it is turned in its plane), so it is fully constrained. With
+``complete`` the vertices are placed by coordinates from the origin, the horizontal and
+vertical sides' positions first: a corner radius changed then stays inside the outline. Anything else is one B-spline: the engine's poles/knots/multiplicities when
 they fit the profile's points, otherwise a cubic interpolation of ``points2d``.
 
 Named constraints are the redesign handles: ``sketch.setDatum("Radius", 12.0)`` then
@@ -355,9 +358,7 @@ def _polygon_plan(prim: dict, closed: bool, size: float) -> _Plan:
     if not segs:
         raise ValueError("polygon has no segments")
     plan = _Plan(str(prim.get("name") or "polygon"))
-    n_arcs = sum(1 for s in segs if s.get("type") == "arc")
-    arc_no = 0
-    lines = []
+    lines, arcs = [], []
     for i, s in enumerate(segs):
         start = np.asarray(s["start"], dtype=np.float64).reshape(2)
         end = np.asarray(s["end"], dtype=np.float64).reshape(2)
@@ -381,8 +382,7 @@ def _polygon_plan(prim: dict, closed: bool, size: float) -> _Plan:
             a0, a1, rev = geometry.arc_angles(center, start, end, bool(s.get("ccw", True)))
             plan.geometry.append(Part.ArcOfCircle(Part.Circle(vec(center), _Z, r), a0, a1))
             plan.ends.append((2, 1) if rev else (1, 2))
-            arc_no += 1
-            plan.dims.append(("Radius" if n_arcs == 1 else f"Radius{arc_no}", "Radius", i, r))
+            arcs.append((i, r))
         else:
             raise ValueError(f"segment {i}: unknown type {s.get('type')!r}")
         plan.points.append((start, end))
@@ -398,10 +398,70 @@ def _polygon_plan(prim: dict, closed: bool, size: float) -> _Plan:
         smooth = "arc" in (segs[i].get("type"), segs[j].get("type")) and _tangent_join(
             segs[i], segs[j])
         plan.joins.append((("Tangent",) + join if smooth else None, ("Coincident",) + join))
+    plan.dims += _arc_dims(arcs)
     if plan.name == "rectangle" and len(lines) == 4 and count == 4:
         _rectangle_dims(plan, prim, lines)
+    else:
+        plan.dims += _line_relations(lines, pairs, segs)
     plan.fixed = (0, plan.ends[0][0], [float(x) for x in plan.points[0][0]])
     return plan
+
+
+#: Radii (or lengths) within this relative difference are one value (design intent has
+#: already made equal values equal; this only absorbs rounding).
+EQUAL_TOLERANCE = 1e-9
+
+
+def _arc_dims(arcs: list) -> list:
+    """One ``Radius`` per distinct radius, ``Equal`` for the arcs that share it.
+
+    A rounded rectangle's four corners get one ``Radius`` and three ``Equal``: the designer
+    changes them together, as they were drawn. Names: ``Radius`` when there is one value,
+    else ``Radius1``, ``Radius2``, ... in the order the values first occur.
+    """
+    groups: list = []  # [(first arc index, radius)]
+    out = []
+    values = []
+    for i, r in arcs:
+        for first, r0 in groups:
+            if abs(r - r0) <= EQUAL_TOLERANCE * max(r, r0):
+                out.append((None, "Equal", first, i))
+                break
+        else:
+            groups.append((i, r))
+            values.append((i, r))
+    named = [("Radius" if len(values) == 1 else f"Radius{k + 1}", "Radius", i, r)
+             for k, (i, r) in enumerate(values)]
+    return named + out
+
+
+def _line_relations(lines: list, pairs: list, segs: list) -> list:
+    """``Parallel`` between lines of one direction, ``Perpendicular`` at square corners.
+
+    Only for lines that are neither horizontal nor vertical (those have their own
+    constraint, which implies these): a hexagon turned in its plane keeps its opposite sides
+    parallel, an L-bracket turned by 30 degrees its square corners.
+    """
+    tol = geometry.AXIS_TOLERANCE
+    skew = [(i, u) for i, _, u in lines if abs(u[0]) > tol and abs(u[1]) > tol]
+    out = []
+    taken = set()
+    for a in range(len(skew)):
+        i, u = skew[a]
+        if i in taken:
+            continue
+        for b in range(a + 1, len(skew)):
+            j, w = skew[b]
+            if j not in taken and abs(u[0] * w[1] - u[1] * w[0]) <= tol:
+                out.append((None, "Parallel", i, j))
+                taken.add(j)
+    direction = {i: u for i, _, u in lines}
+    for i, j in pairs:
+        if i in direction and j in direction and (i in dict(skew) or j in dict(skew)):
+            u, w = direction[i], direction[j]
+            if abs(float(u @ w)) <= tol:
+                out.append((None, "Perpendicular", i, j))
+    return out
 
 
 def _polyline_plan(points: np.ndarray, size: float) -> _Plan:
@@ -777,6 +837,10 @@ def _draw_here(sk, plan: _Plan, size: float, constrain: bool, complete: bool = F
     if len(sk.Geometry) > MAX_DIMENSIONED_GEOMETRY:
         return plan.name
     extra = _completion(plan, offset, size) if complete else []
+    if extra and plan.name != "circle":
+        # the completion fixes the first vertex too, in its order of preference (the sides'
+        # positions first): fixing it here would pin a corner's tangent point instead
+        fixed = []
     dropped = _try_many(sk, plan.dims + fixed, before, size, record)
     _try_many(sk, extra, before, size, record)
     if dropped:
@@ -795,7 +859,7 @@ def _completion(plan: _Plan, offset: int, size: float) -> list:
     already fixes is left out, so few candidates are redundant (the solver check in
     :func:`_try_many` drops those, a few solves per loop); line lengths follow from the points.
     """
-    out = []
+    out = []  # (priority, constraint)
     hv = {d[2]: d[1] for d in plan.dims if d[1] in ("Horizontal", "Vertical")}
     n = len(plan.points)
     for k, g in enumerate(plan.geometry):
@@ -808,13 +872,32 @@ def _completion(plan: _Plan, offset: int, size: float) -> list:
             prev = (k - 1) % n  # the segment ending at this point
             kind = hv.get(prev + offset)
             if kind == "Horizontal":  # its y follows from the previous junction's y
-                cons = [c for c in cons if c[1] not in ("DistanceY",) and not (
-                    c[1] == "PointOnObject" and c[-1] == -1)]
+                cons = [c for c in cons if _coordinate(c) != "y"]
             elif kind == "Vertical":
-                cons = [c for c in cons if c[1] not in ("DistanceX",) and not (
-                    c[1] == "PointOnObject" and c[-1] == -2)]
-            out += cons
+                cons = [c for c in cons if _coordinate(c) != "x"]
+            # first the positions of the horizontal / vertical lines through this point (a
+            # designer places an outline's sides; a corner radius changed then stays inside
+            # them), then arc centres, then the other coordinates
+            lines_here = {hv.get(prev + offset), hv.get(k + offset)}
+            for c in cons:
+                axis = _coordinate(c)
+                place = (axis == "y" and "Horizontal" in lines_here) or (
+                    axis == "x" and "Vertical" in lines_here)
+                out.append((0 if place else 2, c))
         if isinstance(g, Part.ArcOfCircle):
             c = g.Center
-            out += _fixed_point_constraints(offset + k, 3, (c.x, c.y), size)
-    return [(None, *e[1:]) for e in out]
+            out += [(1, e) for e in _fixed_point_constraints(offset + k, 3, (c.x, c.y), size)]
+    out.sort(key=lambda pe: pe[0])
+    return [(None, *e[1:]) for _, e in out]
+
+
+def _coordinate(c: tuple) -> str:
+    """Which coordinate a :func:`_fixed_point_constraints` entry fixes: "x", "y" or "xy"."""
+    kind = c[1]
+    if kind == "DistanceX":
+        return "x"
+    if kind == "DistanceY":
+        return "y"
+    if kind == "PointOnObject":  # on the horizontal axis (-1): y = 0; on the vertical: x = 0
+        return "y" if c[-1] == -1 else "x"
+    return "xy"

@@ -540,6 +540,40 @@ class TestOther(ModelCase):
         self.assertEqual(doc.removed, ["B", "S1"])
         self.assertIs(fake.Tip, objs[2])
 
+    def test_equal_corners_share_one_radius(self):
+        W, H, rc, T = 100.0, 60.0, 8.0, 5.0
+        out = self.build([extrude(0, "Pad base", "add", plane(), [rounded_rect_loop(W, H, rc)],
+                                  T)])
+        f = out["features"][0]
+        self.assertTrue(f["ok"], f["error"])
+        self.assertTrue(f["fully_constrained"])
+        sk = f["sketch"]
+        kinds = [c.Type for c in sk.Constraints]
+        self.assertEqual(kinds.count("Radius"), 1)
+        self.assertEqual(kinds.count("Equal"), 3)
+        self.assertIn("Radius", {c.Name for c in sk.Constraints})
+        # one change rounds all four corners
+        sk.setDatum("Radius", 12.0)
+        self.doc.recompute()
+        self.assertEqual(sk.solve(), 0)
+        self.assertVolume(out["bodies"][0].Shape, (W * H - (4 - math.pi) * 12.0 ** 2) * T)
+
+    def test_turned_hexagon_keeps_its_sides_parallel(self):
+        a, s, T = math.radians(15.0), 10.0, 4.0
+        corners = [(s * math.cos(a + k * math.pi / 3), s * math.sin(a + k * math.pi / 3))
+                   for k in range(6)]
+        segs = [{"type": "line", "start": list(corners[k]), "end": list(corners[(k + 1) % 6])}
+                for k in range(6)]
+        loop = {"points2d": [list(c) for c in corners],
+                "primitive": {"type": "polygon", "segments": segs, "name": "polygon"}}
+        out = self.build([extrude(0, "Pad hex", "add", plane(), [loop], T)])
+        f = out["features"][0]
+        self.assertTrue(f["ok"], f["error"])
+        self.assertTrue(f["fully_constrained"])
+        kinds = [c.Type for c in f["sketch"].Constraints]
+        self.assertEqual(kinds.count("Parallel"), 3)
+        self.assertVolume(out["shape"], 1.5 * math.sqrt(3) * s * s * T)
+
     def test_separate_solids_keep_the_largest_outline(self):
         # an island inside a hole and a second outline far away: a Body holds one solid
         loops = [rect_loop(0, 0, 50, 50), rect_loop(10, 10, 30, 30), rect_loop(20, 20, 10, 10),

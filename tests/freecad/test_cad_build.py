@@ -227,11 +227,12 @@ class TestKinds(BuildCase):
         self.assertEqual(sk.PcsProfile, "slot")
         kinds = [c.Type for c in sk.Constraints]
         self.assertEqual(kinds.count("Tangent"), 4)  # smooth line-arc joins
-        # with both sides horizontal the second radius is redundant and left out: Radius1
-        # drives the slot's width
-        self.assertIn("Radius1", {c.Name for c in sk.Constraints})
+        # the two ends share one radius (Radius, the other end Equal to it; with both sides
+        # horizontal that Equal is redundant and left out): Radius drives the slot's width
+        self.assertIn("Radius", {c.Name for c in sk.Constraints})
+        self.assertEqual(kinds.count("Radius"), 1)
         self.assertClosedSolid(entry["feature"].Shape, (40 * 10 + math.pi * 25) * 10)
-        sk.setDatum("Radius1", 6.0)
+        sk.setDatum("Radius", 6.0)
         self.doc.recompute()
         self.assertClosedSolid(entry["feature"].Shape, (40 * 12 + math.pi * 36) * 10, 1e-6)
 
