@@ -66,6 +66,9 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--outlier-threshold", type=float, default=None,
                    help="neighbourhood frequency threshold (default 0.4 * K)")
     a.add_argument("--random-seed", type=int, default=0)
+    a.add_argument("--no-compose", action="store_true",
+                   help="sections and sweep sets only: no whole-part model (result has no "
+                        "MODEL block; the compose stage is most of the time on a scan)")
     a.add_argument("--min-set-percent", type=_percent, default=2.5,
                    help="smallest set kept, in percent of all sections (2.5)")
     a.add_argument("--quiet", action="store_true", help="no summary line")
@@ -125,12 +128,12 @@ def cmd_sections(args) -> int:
 
 
 def run_analysis(mesh, out, plot=None, seeds=500, neighbors=10, dim=5, outlier_threshold=None,
-                 random_seed=0, title=None, min_set_percent=2.5):
+                 random_seed=0, title=None, min_set_percent=2.5, compose=True):
     from freecad_pcs.engine.pipeline import AnalysisParams, analyze_mesh
 
     params = AnalysisParams(n_seeds=seeds, neighbors=neighbors, dim=dim,
                             outlier_threshold=outlier_threshold, random_state=random_seed,
-                            min_set_share=min_set_percent / 100.0,
+                            min_set_share=min_set_percent / 100.0, compose=compose,
                             workers=AnalysisParams.command_line_workers())
     result, model = analyze_mesh(mesh, params)
     if out:
@@ -148,7 +151,8 @@ def cmd_analyze(args) -> int:
     _check_out(args.out)
     result, _ = run_analysis(args.mesh, args.out, args.plot, args.seeds, args.neighbors,
                              args.dim, args.outlier_threshold, args.random_seed,
-                             min_set_percent=args.min_set_percent)
+                             min_set_percent=args.min_set_percent,
+                             compose=not args.no_compose)
     if not args.quiet:
         s = result.summary
         kinds = {}

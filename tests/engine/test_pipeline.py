@@ -377,6 +377,14 @@ def test_cli_analyze(tmp_path, sample_cache):
     doc = json.loads(out.read_text())
     assert 3 <= len(doc["sets"]) <= 9
     assert png.stat().st_size > 10_000
+    assert doc["model"]["bodies"] and "compose" in doc["timings"]
+    # --no-compose: the same sections and sets, no whole-part model
+    bare = tmp_path / "bare.json"
+    r = _cli("analyze", str(mesh), "--out", str(bare), "--seeds", "300", "--no-compose")
+    assert r.returncode == 0, r.stderr
+    plain = json.loads(bare.read_text())
+    assert "model" not in plain and "compose" not in plain["timings"]
+    assert plain["sets"] == doc["sets"] and len(plain["sections"]) == len(doc["sections"])
 
 
 @pytest.mark.parametrize("content,suffix,msg", [
