@@ -322,6 +322,7 @@ def make_feature_sketch(doc, feature: dict, loops: list[dict], container=None,
         sk.Label = f"Sketch {name}"
         sk.Placement = geometry.plane_placement(feature["plane"])
         drawn = sketch.add_loops(sk, loops, complete=complete)
+        sketch.settle_redundant(sk)
         info = {"drawn": drawn, **sketch.sketch_status(sk)}
         sk.addProperty("App::PropertyString", "PcsProfile", "PCS",
                        "What the loops were drawn as (freecad-pcs)")
@@ -443,6 +444,13 @@ def _body_feature(doc, body, feature, loops, entry, volume, tip):
         obj.ReferenceAxis = (sk, ["V_Axis"])
         obj.Angle = float(feature.get("angle", 360.0))
     _recompute(doc)
+    if not sk.isValid() and sketch.settle_redundant(sk):
+        # the solver found a constraint redundant only now (a near-redundant one: its rank
+        # test sits on the tolerance, and FreeCAD's solver is not bit-for-bit repeatable);
+        # a sketch with redundant constraints builds no shape, so drop it and recompute
+        entry["solve"] = sketch.sketch_status(sk)["solve"]
+        entry.setdefault("warnings", []).append("a redundant constraint was removed")
+        _recompute(doc)
     if kind == "extrude" and obj.isValid():
         side = _on_plus_side(obj, feature["plane"])
         if side is False:
@@ -453,11 +461,25 @@ def _body_feature(doc, body, feature, loops, entry, volume, tip):
         sk.Visibility = False
         entry["ok"] = True
         return _solid_volume(obj.Shape)
+    error += _sketch_state(sk)
     _remove(doc, [obj, sk], body)
     entry.update(object=None, sketch=None, error=error)
     body.Tip = tip
     _recompute(doc)
     return volume
+
+
+def _sketch_state(sk) -> str:
+    """``"; sketch: ..."``: what the failed feature's sketch looked like (for the report)."""
+    try:
+        status = sketch.sketch_status(sk)
+        wires = sk.Shape.Wires
+        open_ = sum(1 for w in wires if not w.isClosed())
+        return (f"; sketch: solve {status['solve']}, {len(wires)} wires"
+                + (f", {open_} open" if open_ else "")
+                + (", recompute failed" if not sk.isValid() else ""))
+    except Exception as exc:  # noqa: BLE001 - a diagnosis only
+        return f"; sketch: {type(exc).__name__}"
 
 
 def _notify(on_feature, event, entry, feature):

@@ -5,7 +5,7 @@ A ``circle`` primitive becomes one circle with a ``Radius`` constraint and a fix
 coordinate is zero). A ``polygon`` primitive becomes lines and arcs joined by ``Coincident``
 constraints (``Tangent`` where a line runs smoothly into an arc, as in a slot),
 ``Horizontal``/``Vertical`` lines where they are, ``Parallel`` / ``Perpendicular`` between
-turned lines that are, one ``Radius<k>`` per distinct arc radius (``Radius`` when there is one)
+turned lines that are (in polygons without arcs), one ``Radius<k>`` per distinct arc radius (``Radius`` when there is one)
 with ``Equal`` for the other arcs of that radius (a rounded rectangle's four corners change
 together); a ``rectangle`` gets ``Width`` and ``Height`` distance constraints (and
 perpendicular sides when it is turned in its plane), so it is fully constrained. With
@@ -290,6 +290,25 @@ def _draw_long_polyline(sk, p: np.ndarray, constrain: bool, complete: bool) -> s
     return "polyline"
 
 
+def settle_redundant(sk) -> int:
+    """Remove the constraints the solver now finds redundant, until it solves; return how many.
+
+    The last safety net for a sketch that says -2 after it was built (a constraint accepted
+    as independent, whose redundancy test sits on the solver's tolerance). The solver names
+    the later constraints in order, so completion coordinates go before dimensions.
+    """
+    removed = 0
+    for _ in range(MAX_REDUNDANCY_ROUNDS):
+        if sk.solve() != -2:
+            break
+        n = len(sk.Constraints)
+        sk.autoRemoveRedundants(True)
+        if len(sk.Constraints) == n:
+            break
+        removed += n - len(sk.Constraints)
+    return removed
+
+
 def sketch_status(sk) -> dict:
     """Return ``{"solve": code, "fully_constrained": bool or None}`` of a sketch.
 
@@ -401,7 +420,10 @@ def _polygon_plan(prim: dict, closed: bool, size: float) -> _Plan:
     plan.dims += _arc_dims(arcs)
     if plan.name == "rectangle" and len(lines) == 4 and count == 4:
         _rectangle_dims(plan, prim, lines)
-    else:
+    elif not arcs:
+        # only where no arc is tangent to the lines: there the tangencies and the arcs'
+        # centres already set the lines' directions, and a Parallel on top was found
+        # redundant in 1 of 4 runs (the tray's chamfers: its rank test sits on the tolerance)
         plan.dims += _line_relations(lines, pairs, segs)
     plan.fixed = (0, plan.ends[0][0], [float(x) for x in plan.points[0][0]])
     return plan

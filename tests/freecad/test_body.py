@@ -574,6 +574,22 @@ class TestOther(ModelCase):
         self.assertEqual(kinds.count("Parallel"), 3)
         self.assertVolume(out["shape"], 1.5 * math.sqrt(3) * s * s * T)
 
+    def test_a_redundant_constraint_found_late_is_removed(self):
+        import Sketcher
+
+        from freecad_pcs.cad import sketch
+
+        sk = self.doc.addObject("Sketcher::SketchObject", "S")
+        sketch.add_loops(sk, [rect_loop(0, 0, 40, 20)])
+        self.assertEqual(sketch.sketch_status(sk), {"solve": 0, "fully_constrained": True})
+        n = len(sk.Constraints)
+        sk.addConstraint(Sketcher.Constraint("DistanceX", 2, 1, 2, 2, -40.0))  # a second width
+        self.assertEqual(sk.solve(), -2)
+        self.assertEqual(sketch.settle_redundant(sk), 1)
+        self.assertEqual(len(sk.Constraints), n)
+        self.assertEqual(sketch.sketch_status(sk), {"solve": 0, "fully_constrained": True})
+        self.assertEqual(sketch.settle_redundant(sk), 0)
+
     def test_separate_solids_keep_the_largest_outline(self):
         # an island inside a hole and a second outline far away: a Body holds one solid
         loops = [rect_loop(0, 0, 50, 50), rect_loop(10, 10, 30, 30), rect_loop(20, 20, 10, 10),
