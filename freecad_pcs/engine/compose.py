@@ -82,13 +82,15 @@ def face_components(faces: np.ndarray, n_vertices: int) -> list[np.ndarray]:
     """Face index arrays of the connected components (faces sharing a vertex), largest first."""
     f = np.asarray(faces, dtype=np.int64)
     m = len(f)
-    # faces sharing a vertex are connected (robust to non-manifold seams)
-    rows = np.repeat(np.arange(m), 3)
-    inc = sparse.coo_matrix((np.ones(3 * m), (rows, f.ravel())), shape=(m, n_vertices)).tocsr()
-    vcomp_graph = inc.T @ inc
-    ncomp, vlab = csgraph.connected_components(vcomp_graph, directed=False)
+    # faces sharing a vertex are connected (robust to non-manifold seams): the components of
+    # the graph of the faces' edges on the vertices
+    graph = sparse.coo_matrix((np.ones(2 * m), (f[:, :2].ravel(), f[:, 1:].ravel())),
+                              shape=(n_vertices, n_vertices))
+    ncomp, vlab = csgraph.connected_components(graph, directed=False)
     flab = vlab[f[:, 0]]
-    comps = [np.flatnonzero(flab == c) for c in range(ncomp)]
+    order = np.argsort(flab, kind="stable")
+    cuts = np.searchsorted(flab[order], np.arange(ncomp + 1))
+    comps = [order[cuts[c]:cuts[c + 1]] for c in range(ncomp)]
     comps.sort(key=len, reverse=True)
     return comps
 

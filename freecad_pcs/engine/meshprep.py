@@ -253,14 +253,21 @@ def edge_topology(faces: np.ndarray, n_vertices: int):
     he = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
     hs = np.sort(he, axis=1)
     key = hs[:, 0] * np.int64(n_vertices) + hs[:, 1]
-    ukey, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
-    inverse = inverse.reshape(-1)
+    # one stable sort of the half-edge keys gives the unique edges, each half-edge's edge and
+    # the half-edges of each edge in index order
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    first = np.empty(len(ks), dtype=bool)
+    first[:1] = True
+    np.not_equal(ks[1:], ks[:-1], out=first[1:])
+    starts = np.flatnonzero(first)
+    ukey = ks[starts]
+    counts = np.diff(np.append(starts, len(ks)))
+    inverse = np.empty(len(ks), dtype=np.int64)
+    inverse[order] = np.cumsum(first) - 1
     edges = np.stack([ukey // n_vertices, ukey % n_vertices], axis=1)
     face_edges = inverse.reshape(m, 3)
     face_of_he = np.repeat(np.arange(m), 3)
-    order = np.argsort(inverse, kind="stable")
-    inv_sorted = inverse[order]
-    starts = np.searchsorted(inv_sorted, np.arange(len(ukey)))
     edge_faces = np.full((len(ukey), 2), -1, dtype=np.int64)
     edge_faces[:, 0] = face_of_he[order[starts]]
     has2 = counts >= 2

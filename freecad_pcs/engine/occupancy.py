@@ -98,36 +98,57 @@ def make_grid(lo, hi, n_cells: int = 300_000, min_cells: int = 12, pad: float = 
     return Grid(lo=lo, step=step, shape=tuple(int(c) for c in counts))
 
 
-def _axis_winding(tri: np.ndarray, grid: Grid, axis: int) -> np.ndarray:
-    """Winding number of every cell counted along rays in +``axis`` (shape = grid.shape)."""
+def cell_box(grid: Grid, lo, hi) -> tuple[np.ndarray, np.ndarray]:
+    """Index range ``[i0, i1)`` per axis of the grid's points inside the box ``lo .. hi``."""
+    lo = np.asarray(lo, dtype=np.float64)
+    hi = np.asarray(hi, dtype=np.float64)
+    shape = np.asarray(grid.shape)
+    i0 = np.ceil((lo - grid.lo) / grid.step - _JITTER).astype(np.int64)
+    i1 = np.floor((hi - grid.lo) / grid.step - _JITTER).astype(np.int64) + 1
+    return np.clip(i0, 0, shape), np.clip(i1, 0, shape)
+
+
+def _axis_winding(tri: np.ndarray, grid: Grid, axis: int, box=None) -> np.ndarray:
+    """Winding number of every cell counted along rays in +``axis``.
+
+    ``box`` = ``(i0, i1)``: only the cells of that index range (shape ``i1 - i0``), exactly as
+    the whole grid would give them there (every triangle must lie in the box's cells' span).
+    Default: the whole grid (shape = grid.shape).
+    """
     a, b = [k for k in range(3) if k != axis]
-    na, nb, nc = grid.shape[a], grid.shape[b], grid.shape[axis]
-    acc = np.zeros((na, nb, nc + 1), dtype=np.int32)
-    p0, p1, p2 = tri[:, 0], tri[:, 1], tri[:, 2]
-    # signed doubled area in the (a, b) projection = normal component along the axis
-    cross = ((p1[:, a] - p0[:, a]) * (p2[:, b] - p0[:, b])
-             - (p2[:, a] - p0[:, a]) * (p1[:, b] - p0[:, b]))
-    ok = cross != 0
-    t = tri[ok]
-    cross = cross[ok]
+    if box is None:
+        i0, i1 = np.zeros(3, dtype=np.int64), np.asarray(grid.shape, dtype=np.int64)
+    else:
+        i0, i1 = (np.asarray(x, dtype=np.int64) for x in box)
+    na, nb, nc = (int(i1[k] - i0[k]) for k in (a, b, axis))
     order = np.argsort([a, b, axis])  # back to (x, y, z) order
-    if len(t) == 0:
-        return np.transpose(acc[:, :, :nc], order)
+    empty = np.zeros((na, nb, nc), dtype=np.int32)
+    if min(na, nb, nc) <= 0 or len(tri) == 0:
+        return np.transpose(empty, order)
+    ta, tb = tri[:, :, a], tri[:, :, b]
+    # signed doubled area in the (a, b) projection = normal component along the axis
+    cross = ((ta[:, 1] - ta[:, 0]) * (tb[:, 2] - tb[:, 0])
+             - (ta[:, 2] - ta[:, 0]) * (tb[:, 1] - tb[:, 0]))
     ja, jb = _JITTER[a], _JITTER[b]
-    lo_a = np.ceil((t[:, :, a].min(axis=1) - grid.lo[a]) / grid.step[a] - ja).astype(np.int64)
-    hi_a = np.floor((t[:, :, a].max(axis=1) - grid.lo[a]) / grid.step[a] - ja).astype(np.int64)
-    lo_b = np.ceil((t[:, :, b].min(axis=1) - grid.lo[b]) / grid.step[b] - jb).astype(np.int64)
-    hi_b = np.floor((t[:, :, b].max(axis=1) - grid.lo[b]) / grid.step[b] - jb).astype(np.int64)
-    lo_a, lo_b = np.maximum(lo_a, 0), np.maximum(lo_b, 0)
-    hi_a, hi_b = np.minimum(hi_a, na - 1), np.minimum(hi_b, nb - 1)
-    ca = np.maximum(hi_a - lo_a + 1, 0)
-    cb = np.maximum(hi_b - lo_b + 1, 0)
-    count = ca * cb
-    keep = count > 0
-    if not keep.any():
-        return np.transpose(acc[:, :, :nc], order)
-    t, cross, lo_a, lo_b, ca, count = t[keep], cross[keep], lo_a[keep], lo_b[keep], ca[keep], \
-        count[keep]
+    amin = np.minimum(np.minimum(ta[:, 0], ta[:, 1]), ta[:, 2])
+    amax = np.maximum(np.maximum(ta[:, 0], ta[:, 1]), ta[:, 2])
+    bmin = np.minimum(np.minimum(tb[:, 0], tb[:, 1]), tb[:, 2])
+    bmax = np.maximum(np.maximum(tb[:, 0], tb[:, 1]), tb[:, 2])
+    lo_a = np.maximum(np.ceil((amin - grid.lo[a]) / grid.step[a] - ja).astype(np.int64), i0[a])
+    hi_a = np.minimum(np.floor((amax - grid.lo[a]) / grid.step[a] - ja).astype(np.int64),
+                      i1[a] - 1)
+    lo_b = np.maximum(np.ceil((bmin - grid.lo[b]) / grid.step[b] - jb).astype(np.int64), i0[b])
+    hi_b = np.minimum(np.floor((bmax - grid.lo[b]) / grid.step[b] - jb).astype(np.int64),
+                      i1[b] - 1)
+    ca = hi_a - lo_a + 1
+    cb = hi_b - lo_b + 1
+    keep = np.flatnonzero((ca > 0) & (cb > 0) & (cross != 0))
+    if len(keep) == 0:
+        return np.transpose(empty, order)
+    t, cross, lo_a, lo_b, ca = tri[keep], cross[keep], lo_a[keep], lo_b[keep], ca[keep]
+    count = ca * cb[keep]
+    size = na * nb * (nc + 1)
+    acc = None
     # process in chunks so the hit arrays stay bounded in memory
     bounds = np.cumsum(count)
     chunk = 4_000_000
@@ -136,12 +157,15 @@ def _axis_winding(tri: np.ndarray, grid: Grid, axis: int) -> np.ndarray:
         base = bounds[start - 1] if start else 0
         stop = int(np.searchsorted(bounds, base + chunk, side="right"))
         stop = max(stop, start + 1)
-        sl = slice(start, stop)
-        cnt = count[sl]
-        tid = np.repeat(np.arange(start, stop), cnt)
-        local = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-        ia = lo_a[tid] + local % ca[tid]
-        ib = lo_b[tid] + local // ca[tid]
+        cnt = count[start:stop]
+        if len(cnt) and int(cnt.max()) == 1:  # the common case: one column per triangle
+            tid = np.arange(start, stop)
+            ia, ib = lo_a[tid], lo_b[tid]
+        else:
+            tid = np.repeat(np.arange(start, stop), cnt)
+            local = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+            ia = lo_a[tid] + local % ca[tid]
+            ib = lo_b[tid] + local // ca[tid]
         xa = grid.lo[a] + (ia + ja) * grid.step[a]
         xb = grid.lo[b] + (ib + jb) * grid.step[b]
         tt = t[tid]
@@ -150,31 +174,45 @@ def _axis_winding(tri: np.ndarray, grid: Grid, axis: int) -> np.ndarray:
         w0 = ((tt[:, 1, a] - xa) * (tt[:, 2, b] - xb) - (tt[:, 2, a] - xa) * (tt[:, 1, b] - xb)) / d
         w1 = ((tt[:, 2, a] - xa) * (tt[:, 0, b] - xb) - (tt[:, 0, a] - xa) * (tt[:, 2, b] - xb)) / d
         w2 = 1.0 - w0 - w1
-        inside = (w0 >= 0) & (w1 >= 0) & (w2 >= 0)
-        if inside.any():
-            tid, ia, ib = tid[inside], ia[inside], ib[inside]
-            zc = (w0[inside] * tt[inside, 0, axis] + w1[inside] * tt[inside, 1, axis]
-                  + w2[inside] * tt[inside, 2, axis])
+        inside = np.flatnonzero((w0 >= 0) & (w1 >= 0) & (w2 >= 0))
+        if len(inside):
+            tid, ia, ib, tt = tid[inside], ia[inside], ib[inside], tt[inside]
+            zc = (w0[inside] * tt[:, 0, axis] + w1[inside] * tt[:, 1, axis]
+                  + w2[inside] * tt[:, 2, axis])
             k = np.ceil((zc - grid.lo[axis]) / grid.step[axis] - _JITTER[axis]).astype(np.int64)
-            k = np.clip(k, 0, nc)
+            # below the box: counts for all of its cells; above it: for none of them
+            k = np.clip(k - i0[axis], 0, nc)
             # entering the solid (normal against the ray) counts +1 for the cells above
-            sign = np.where(cross[tid] < 0, 1, -1).astype(np.int32)
+            sign = np.where(cross[tid] < 0, 1.0, -1.0)
             if axis == 1:  # (a, b) = (0, 2): the projection's orientation is reversed
                 sign = -sign
-            np.add.at(acc, (ia, ib, k), sign)
+            flat = ((ia - i0[a]) * nb + (ib - i0[b])) * (nc + 1) + k
+            hits = np.bincount(flat, weights=sign, minlength=size)  # sums of +-1: exact
+            acc = hits if acc is None else acc + hits
         start = stop
-    w = np.cumsum(acc[:, :, :nc], axis=2)
+    if acc is None:
+        return np.transpose(empty, order)
+    acc = acc.astype(np.int32).reshape(na, nb, nc + 1)
+    w = np.cumsum(acc[:, :, :nc], axis=2, dtype=np.int32)
     return np.transpose(w, order)
 
 
-def winding_votes(vertices, faces, grid: Grid) -> np.ndarray:
-    """Integer winding numbers of the grid's points along x, y and z rays: (3,) + grid.shape."""
+def winding_votes(vertices, faces, grid: Grid, box=None) -> np.ndarray:
+    """Integer winding numbers of the grid's points along x, y and z rays: (3,) + grid.shape.
+
+    ``box`` = ``(i0, i1)`` (see :func:`cell_box`; it must hold the faces' bounding box): the
+    votes of that index range only, (3,) + ``i1 - i0``, the same numbers as the whole grid's
+    there.
+    """
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
         raise ValueError(f"need (n, 3) vertices and (m, 3) faces, got {v.shape}, {f.shape}")
-    tri = v[f]
-    return np.stack([_axis_winding(tri, grid, ax) for ax in range(3)])
+    return _votes(v[f], grid, box)
+
+
+def _votes(tri: np.ndarray, grid: Grid, box=None) -> np.ndarray:
+    return np.stack([_axis_winding(tri, grid, ax, box) for ax in range(3)])
 
 
 def mesh_occupancy(vertices, faces, grid: Grid, components=None,
@@ -192,19 +230,35 @@ def mesh_occupancy(vertices, faces, grid: Grid, components=None,
         ``parity`` (a mesh from a file: each shell consistently wound, inward or outward,
         odd winding = inside) or ``nonzero`` (a CAD tessellation, outward by construction,
         whose faces need not share vertices: winding >= 1 = inside, overlapping solids too).
+
+    Each shell is counted on the cells of its own bounding box only: outside it a point is off
+    the box along some axis, so the rays of the two other axes miss the shell and at most one
+    of the three votes can be inside (the same answer as counting on the whole grid, holes or
+    not).
     """
     if rule not in ("parity", "nonzero"):
         raise ValueError(f"rule must be 'parity' or 'nonzero', got {rule!r}")
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
     if components is None or rule == "nonzero":
-        components = [np.arange(len(faces))]
+        components = [np.arange(len(f))]
     occ = np.zeros(grid.shape, dtype=bool)
     for comp in components:
-        votes = winding_votes(vertices, np.asarray(faces)[comp], grid)
-        if rule == "parity":
-            inside = (np.abs(votes) % 2 == 1).sum(axis=0) >= 2  # two of three rays agree
-        else:
-            inside = (votes >= 1).sum(axis=0) >= 2
-        occ ^= inside
+        if len(comp) == 0:
+            continue
+        tri = v[f[comp]]
+        used = np.zeros(len(v), dtype=bool)
+        used[f[comp].ravel()] = True
+        corners = v[used]
+        i0, i1 = cell_box(grid, corners.min(axis=0), corners.max(axis=0))
+        if np.any(i1 <= i0):
+            continue
+        inside = np.zeros(tuple(i1 - i0), dtype=np.uint8)
+        for ax in range(3):
+            w = _axis_winding(tri, grid, ax, (i0, i1))
+            # odd winding (parity) or winding >= 1 (nonzero) along this axis
+            inside += ((w & 1) if rule == "parity" else (w >= 1)).astype(np.uint8)
+        occ[i0[0]:i1[0], i0[1]:i1[1], i0[2]:i1[2]] ^= inside >= 2  # two of three rays agree
     return occ.ravel()
 
 
@@ -218,22 +272,28 @@ def iou(a: np.ndarray, b: np.ndarray) -> float:
     return int(np.count_nonzero(a & b)) / union
 
 
-def surface_samples(vertices, faces, n: int = 20_000, seed: int = 0,
-                    centroids: bool = True):
-    """Area-uniform random points on a triangle mesh: ``(points (k, 3), face index (k,))``.
-
-    With ``centroids`` every face also gets its centroid, so small faces are never missed.
-    """
+def _triangles(vertices, faces):
+    """``(tri (m, 3, 3), area (m,))`` of a mesh."""
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     tri = v[f]
     area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    return tri, area
+
+
+def surface_samples(vertices, faces, n: int = 20_000, seed: int = 0,
+                    centroids: bool = True, _tri=None):
+    """Area-uniform random points on a triangle mesh: ``(points (k, 3), face index (k,))``.
+
+    With ``centroids`` every face also gets its centroid, so small faces are never missed.
+    """
+    tri, area = _triangles(vertices, faces) if _tri is None else _tri
     total = area.sum()
     if not total > 0:
         raise ValueError("mesh has no area")
     rng = np.random.RandomState(seed)
     count = rng.multinomial(n, area / total)
-    fid = np.repeat(np.arange(len(f)), count)
+    fid = np.repeat(np.arange(len(tri)), count)
     r1, r2 = rng.random_sample(len(fid)), rng.random_sample(len(fid))
     s = np.sqrt(r1)
     w0, w1, w2 = 1 - s, s * (1 - r2), s * r2
@@ -241,16 +301,17 @@ def surface_samples(vertices, faces, n: int = 20_000, seed: int = 0,
     if not centroids:
         return pts, fid
     cen = tri.mean(axis=1)
-    return np.vstack([pts, cen]), np.concatenate([fid, np.arange(len(f))])
+    return np.vstack([pts, cen]), np.concatenate([fid, np.arange(len(tri))])
 
 
-def point_mesh_distance(points, vertices, faces, k: int = 4) -> np.ndarray:
+def point_mesh_distance(points, vertices, faces, k: int = 4, _tri=None) -> np.ndarray:
     """Distance of each point to a triangle mesh.
 
     Exact point-triangle distances to the triangles of the ``k`` nearest dense surface samples
     (a KD-tree, no loop over points) and to their edge neighbours: a point on a big CAD
     triangle whose nearest samples all fell on the next triangle of the same face still finds
-    its own.
+    its own. Each (point, triangle) pair is measured once, however many of the point's
+    samples name it.
     """
     from scipy.spatial import cKDTree
 
@@ -259,9 +320,11 @@ def point_mesh_distance(points, vertices, faces, k: int = 4) -> np.ndarray:
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     p = np.asarray(points, dtype=np.float64)
+    tri_area = _triangles(v, f) if _tri is None else _tri
     samples, fid = surface_samples(v, f, n=int(min(max(3 * len(f), 40_000), 300_000)), seed=1,
-                                   centroids=False)
-    tree = cKDTree(samples)
+                                   centroids=False, _tri=tri_area)
+    # the sliding-midpoint tree builds in half the time and answers the same (exact) queries
+    tree = cKDTree(samples, balanced_tree=False, compact_nodes=False)
     k = min(k, len(samples))
     _, idx = tree.query(p, k=k)
     idx = np.atleast_2d(idx).reshape(len(p), k)
@@ -270,18 +333,17 @@ def point_mesh_distance(points, vertices, faces, k: int = 4) -> np.ndarray:
     ef = edge_faces[face_edges]  # (m, 3, 2)
     own = np.arange(len(f))[:, None, None]
     nbr = np.where(ef[:, :, 0:1] == own, ef[:, :, 1:2], ef[:, :, 0:1])[:, :, 0]  # (m, 3)
-    best = np.full(len(p), np.inf)
-    tri = v[f]
-    for j in range(k):
-        base = fid[idx[:, j]]
-        for cand in (base, nbr[base, 0], nbr[base, 1], nbr[base, 2]):
-            ok = cand >= 0
-            if not ok.any():
-                continue
-            t = tri[cand[ok]]
-            d = _point_triangle_distance(p[ok], t[:, 0], t[:, 1], t[:, 2])
-            best[ok] = np.minimum(best[ok], d)
-    return best
+    base = fid[idx]  # (n, k)
+    cand = np.concatenate([base[:, :, None], nbr[base]], axis=2).reshape(len(p), 4 * k)
+    cand.sort(axis=1)
+    new = np.ones(cand.shape, dtype=bool)
+    new[:, 1:] = cand[:, 1:] != cand[:, :-1]
+    new &= cand >= 0
+    row, col = np.nonzero(new)  # row-major: every point's pairs together, each has its base
+    t = tri_area[0][cand[row, col]]
+    d = _point_triangle_distance(p[row], t[:, 0], t[:, 1], t[:, 2])
+    starts = np.flatnonzero(np.r_[True, row[1:] != row[:-1]])
+    return np.minimum.reduceat(d, starts)
 
 
 def _point_triangle_distance(p, a, b, c) -> np.ndarray:
@@ -372,10 +434,11 @@ def agreement(mesh_v, mesh_f, model_v, model_f, n_cells: int = 1_000_000,
         a |= mesh_occupancy(mv, mf, grid, shells)
     b = mesh_occupancy(sv, sf, grid, rule="nonzero")
     out["iou"] = iou(a, b)
-    ps, _ = surface_samples(mv, mf, n_samples, seed=0, centroids=False)
-    d1 = point_mesh_distance(ps, sv, sf)
-    qs, _ = surface_samples(sv, sf, n_samples, seed=0, centroids=False)
-    d2 = point_mesh_distance(qs, mv, mf)
+    mesh_tri, model_tri = _triangles(mv, mf), _triangles(sv, sf)
+    ps, _ = surface_samples(mv, mf, n_samples, seed=0, centroids=False, _tri=mesh_tri)
+    d1 = point_mesh_distance(ps, sv, sf, _tri=model_tri)
+    qs, _ = surface_samples(sv, sf, n_samples, seed=0, centroids=False, _tri=model_tri)
+    d2 = point_mesh_distance(qs, mv, mf, _tri=mesh_tri)
 
     def stats(d):
         rms, mx = float(np.sqrt(np.mean(d * d))), float(d.max())
@@ -387,10 +450,16 @@ def agreement(mesh_v, mesh_f, model_v, model_f, n_cells: int = 1_000_000,
     # samples are area-uniform: the share of far samples is the share of unexplained area
     out["unexplained_share"] = float(far.mean())
     # a face is unexplained when the sample nearest its centroid is
-    from scipy.spatial import cKDTree
+    if far.all():
+        out["unexplained_faces"] = list(range(len(mf)))
+    elif far.any():
+        from scipy.spatial import cKDTree
 
-    _, near = cKDTree(ps).query(mv[mf].mean(axis=1))
-    out["unexplained_faces"] = np.flatnonzero(far[near]).tolist()
+        _, near = cKDTree(ps, balanced_tree=False, compact_nodes=False).query(
+            mesh_tri[0].mean(axis=1))
+        out["unexplained_faces"] = np.flatnonzero(far[near]).tolist()
+    else:
+        out["unexplained_faces"] = []
     out["seconds"] = _time.perf_counter() - t0
     return out
 
