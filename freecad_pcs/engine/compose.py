@@ -155,7 +155,7 @@ def candidate_directions(normals, areas, extra=(), max_directions: int = 4,
         if len(idx) == 0:
             break
         c = n[idx]
-        score = (np.abs(c @ n[rest].T) > np.cos(np.radians(3))) @ a[rest]
+        score = _cluster_scores(c, n[rest], a[rest])
         best = int(np.argmax(score))
         if score[best] < 0.02 * total:
             break
@@ -201,6 +201,21 @@ def candidate_directions(normals, areas, extra=(), max_directions: int = 4,
             break
         added += int(add(out, np.asarray(d, dtype=float), src))
     return out
+
+
+def _cluster_scores(c, n, a, block: int = 250_000) -> np.ndarray:
+    """Area of the normals ``n`` within 3 degrees of each of ``c`` (up to sign): (len(c),).
+
+    In blocks of ``block`` normals, so a 2M-face mesh does not make a (150, 2M) matrix (2.4 GB);
+    a mesh of up to ``block`` faces is one block (the same sums as the single product).
+    """
+    cos3 = np.cos(np.radians(3))
+    if len(n) <= block:
+        return (np.abs(c @ n.T) > cos3) @ a
+    score = np.zeros(len(c))
+    for s in range(0, len(n), block):
+        score += (np.abs(c @ n[s:s + block].T) > cos3) @ a[s:s + block]
+    return score
 
 
 def set_directions(sets) -> list[tuple[np.ndarray, str]]:
@@ -340,9 +355,30 @@ class _Direction:
         self.frame = Raster.frame(lo - pad, hi + pad, params.raster_cells)
         self.size = float((hi - lo).max())
         self.layers = []  # (t0, t1, loops2d, depth, raster)
+        # the faces' spans along d, so a slice looks only at the faces it can cross: short
+        # faces by a window on their sorted lower ends, the few long ones (CAD) every time
+        ft = self.t_all[body.f]
+        self._fmin, self._fmax = ft.min(axis=1), ft.max(axis=1)
+        self._short = max(self.tmax - self.tmin, 1e-300) / 256
+        long = self._fmax - self._fmin > self._short
+        self._long = np.flatnonzero(long)
+        short = np.flatnonzero(~long)
+        order = np.argsort(self._fmin[short], kind="stable")
+        self._by_min = short[order]
+        self._min_sorted = self._fmin[self._by_min]
+
+    def _crossing_faces(self, t) -> np.ndarray:
+        """Increasing indices of faces holding every face the plane at ``t`` crosses
+        (``fmin < t <= fmax``)."""
+        i0, i1 = np.searchsorted(self._min_sorted, [t - 2 * self._short, t], side="left")
+        cand = np.concatenate([self._by_min[i0:i1], self._long])
+        cand = cand[(self._fmin[cand] < t) & (self._fmax[cand] >= t)]
+        cand.sort()
+        return cand
 
     def slice_at(self, t):
-        loops, chains = self.body.slicer.loops_from_distances(self.t_all - t)
+        loops, chains = self.body.slicer.loops_from_distances(self.t_all - t,
+                                                              faces=self._crossing_faces(t))
         # an open mesh leaves a loop as a chain: closed when its ends nearly meet
         for ch in chains:
             if len(ch) >= 3 and np.linalg.norm(ch[0] - ch[-1]) <= 0.02 * self.size:

@@ -185,6 +185,20 @@ def _triangle_areas(v: np.ndarray, f: np.ndarray) -> np.ndarray:
     return 0.5 * np.linalg.norm(cr, axis=1)
 
 
+def _unique_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(a, axis=0, return_index=True, return_inverse=True)[1:]`` for (n, 3) int
+    rows, without the structured-array sort: the unique rows in lexicographic order, the index
+    of each one's first occurrence, and each row's unique index."""
+    order = np.lexsort((a[:, 2], a[:, 1], a[:, 0]))  # stable: first occurrences lead
+    s = a[order]
+    new = np.empty(len(a), dtype=bool)
+    new[:1] = True
+    np.any(s[1:] != s[:-1], axis=1, out=new[1:])
+    inverse = np.empty(len(a), dtype=np.int64)
+    inverse[order] = np.cumsum(new) - 1
+    return order[new], inverse
+
+
 def clean_arrays(v: np.ndarray, f: np.ndarray, name: str = "mesh"):
     """Merge duplicate vertices, drop degenerate and duplicate faces, drop unused vertices.
 
@@ -201,8 +215,7 @@ def clean_arrays(v: np.ndarray, f: np.ndarray, name: str = "mesh"):
         raise MeshError(f"{name}: all vertices coincide (zero-size mesh)")
     # merge vertices that coincide to 1e-9 of the size
     q = np.round((v - v.min(axis=0)) / (diag * 1e-9)).astype(np.int64)
-    _, first, inverse = np.unique(q, axis=0, return_index=True, return_inverse=True)
-    inverse = inverse.reshape(-1)
+    first, inverse = _unique_rows(q)
     v2 = v[first]
     f2 = inverse[f]
     n_merged = len(v) - len(v2)
@@ -217,7 +230,7 @@ def clean_arrays(v: np.ndarray, f: np.ndarray, name: str = "mesh"):
     f2, face_map = f2[keep], face_map[keep]
     # duplicate faces (same vertex set, either winding)
     key = np.sort(f2, axis=1)
-    _, uidx = np.unique(key, axis=0, return_index=True)
+    uidx, _ = _unique_rows(key)
     uidx = np.sort(uidx)
     n_dup = len(f2) - len(uidx)
     f2, face_map = f2[uidx], face_map[uidx]
@@ -302,19 +315,31 @@ def orient_faces(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, i
         (np.where(inconsistent_edge, 2, 1).astype(np.int8), (fa, fb)), shape=(m, m)
     ).tocsr()
     rel = rel.maximum(rel.T).tocsr()
-    fl = [False] * m
-    for c in range(ncomp):
-        root = int(np.flatnonzero(comp == c)[0])
-        order, pred = csgraph.breadth_first_order(rel, root, directed=False,
-                                                  return_predecessors=True)
-        if len(order) < 2:
-            continue
-        nodes = order[1:]
-        inc = np.asarray(rel[pred[nodes], nodes]).ravel() == 2
-        # flip[node] = flip[pred[node]] xor inc: walk the BFS order (parents come first)
-        for node, p, x in zip(nodes.tolist(), pred[nodes].tolist(), inc.tolist()):
-            fl[node] = fl[p] ^ x
-    flip = np.asarray(fl, dtype=bool)
+    # one breadth-first search for all components: from a extra node m joined to each
+    # component's first face (by a consistent edge), so each component's BFS tree is the one a
+    # search from that face alone gives (the queue keeps each component's order)
+    _, roots = np.unique(comp, return_index=True)
+    rows = np.concatenate([rel.indptr[1:] - rel.indptr[:-1], [0]])
+    link = sparse.coo_matrix((np.ones(len(roots), dtype=rel.dtype),
+                              (roots, np.full(len(roots), m))), shape=(m + 1, m + 1))
+    rel_x = sparse.csr_matrix((rel.data, rel.indices, np.concatenate([[0], np.cumsum(rows)])),
+                              shape=(m + 1, m + 1))
+    rel_x = (rel_x + link + link.T).tocsr()
+    _, pred = csgraph.breadth_first_order(rel_x, m, directed=False, return_predecessors=True)
+    nodes = np.arange(m)
+    par = pred[:m].astype(np.int64)
+    # flip[node] = flip[pred[node]] xor (the tree edge is inconsistent): the xor of the edges on
+    # the path to the extra node, by pointer doubling
+    val = np.asarray(rel_x[par, nodes]).ravel() == 2
+    val = np.append(val, False)
+    par = np.append(par, m)
+    while True:
+        top = par[par]
+        if np.array_equal(top, par):
+            break
+        val = val ^ val[par]
+        par = top
+    flip = val[:m]
     faces[flip] = faces[flip][:, ::-1]
     # outward: signed volume per component
     tri = vertices[faces]

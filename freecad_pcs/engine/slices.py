@@ -79,26 +79,47 @@ class MeshSlicer:
         d = (self.v - np.asarray(origin, dtype=np.float64)) @ n
         return self.loops_from_distances(d, min_points)
 
-    def loops_from_distances(self, d, min_points: int = 3) -> tuple[list, list]:
-        """As :meth:`loops`, given every vertex's signed distance ``d`` to the plane."""
+    def loops_from_distances(self, d, min_points: int = 3, faces=None) -> tuple[list, list]:
+        """As :meth:`loops`, given every vertex's signed distance ``d`` to the plane.
+
+        ``faces``: indices of faces that include every face the plane crosses (a face is
+        crossed when its vertices' ``d >= 0`` differ), increasing; only those are looked at
+        (the same loops as the whole mesh gives, at the cost of the candidates).
+        """
         pos = d >= 0
         ea, eb = self.edges[:, 0], self.edges[:, 1]
-        crossed = pos[ea] != pos[eb]
-        if not crossed.any():
-            return [], []
         fe = self.face_edges
-        P = pos[self.f]
-        down = P & ~np.roll(P, -1, axis=1)  # edge k runs from vertex k (+) to vertex k+1 (-)
-        up = ~P & np.roll(P, -1, axis=1)
-        hit = down.any(axis=1)
-        if not hit.any():
-            return [], []
-        ids = np.flatnonzero(crossed)
-        node = np.full(len(self.edges), -1, dtype=np.int64)
-        node[ids] = np.arange(len(ids))
-        rows = np.flatnonzero(hit)
-        src = node[fe[rows, np.argmax(down[rows], axis=1)]]
-        dst = node[fe[rows, np.argmax(up[rows], axis=1)]]
+        if faces is None:
+            crossed = pos[ea] != pos[eb]
+            if not crossed.any():
+                return [], []
+            P = pos[self.f]
+            down = P & ~np.roll(P, -1, axis=1)  # edge k runs from vertex k (+) to k+1 (-)
+            up = ~P & np.roll(P, -1, axis=1)
+            hit = down.any(axis=1)
+            if not hit.any():
+                return [], []
+            ids = np.flatnonzero(crossed)
+            rows = np.flatnonzero(hit)
+            e_down = fe[rows, np.argmax(down[rows], axis=1)]
+            e_up = fe[rows, np.argmax(up[rows], axis=1)]
+            src = np.searchsorted(ids, e_down)
+            dst = np.searchsorted(ids, e_up)
+        else:
+            faces = np.asarray(faces, dtype=np.int64)
+            P = pos[self.f[faces]]
+            down = P & ~np.roll(P, -1, axis=1)
+            up = ~P & np.roll(P, -1, axis=1)
+            hit = np.flatnonzero(down.any(axis=1))
+            if len(hit) == 0:
+                return [], []
+            rows = faces[hit]
+            e_down = fe[rows, np.argmax(down[hit], axis=1)]
+            e_up = fe[rows, np.argmax(up[hit], axis=1)]
+            # the crossed edges are the down and up edges of the crossed faces
+            ids = np.unique(np.concatenate([e_down, e_up]))
+            src = np.searchsorted(ids, e_down)
+            dst = np.searchsorted(ids, e_up)
         da, db = d[ea[ids]], d[eb[ids]]
         t = da / (da - db)
         pts = self.v[ea[ids]] + t[:, None] * (self.v[eb[ids]] - self.v[ea[ids]])

@@ -135,6 +135,25 @@ def test_slice_loops_of_an_annulus_and_a_box():
     assert_allclose(abs(slices.loop_area(loops[0][:, :2])), 6.0, rtol=1e-9)
 
 
+def test_windowed_slices_equal_whole_mesh_slices():
+    # a direction's slices look only at the faces whose span holds the plane (the long faces
+    # of a CAD export every time): the same loops, in the same order, as the whole mesh gives
+    v, f = compose.prepare_for_compose(*plate_part())
+    body = compose._Body(v, f, compose.face_components(f, len(v)), compose.ComposeParams())
+    n = 0
+    for d in ([0, 0, 1], [1, 0, 0], [0.3, 0.2, 0.93]):
+        D = compose._Direction(0, np.asarray(d) / np.linalg.norm(d), body, compose.ComposeParams())
+        assert len(D._long) > 0  # the plate's big triangles
+        for t in np.linspace(D.tmin, D.tmax, 23):
+            whole = body.slicer.loops_from_distances(D.t_all - t)
+            fast = body.slicer.loops_from_distances(D.t_all - t, faces=D._crossing_faces(t))
+            for a, b in zip(whole, fast):
+                assert len(a) == len(b)
+                assert all(np.array_equal(x, y) for x, y in zip(a, b))
+            n += len(whole[0])
+    assert n > 40
+
+
 def test_raster_even_odd_fill():
     sq = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float)
     hole = np.array([[3, 3], [3, 7], [7, 7], [7, 3]], float)

@@ -105,6 +105,83 @@ def test_orientation_fixed_for_flipped_faces():
     assert np.all(np.einsum("ij,ij->i", m.face_normals, cent - c) > 0)
 
 
+def _previous_orient(vertices, faces):
+    """orient_faces before the one-search form: one BFS per component, flips walked in Python."""
+    from scipy import sparse
+    from scipy.sparse import csgraph
+
+    faces = faces.copy()
+    m = len(faces)
+    _, face_edges, edge_faces, counts = meshprep.edge_topology(faces, len(vertices))
+    manifold = counts == 2
+    fa, fb = edge_faces[manifold, 0], edge_faces[manifold, 1]
+    adj = sparse.coo_matrix((np.ones(len(fa)), (fa, fb)), shape=(m, m)).tocsr()
+    ncomp, comp = csgraph.connected_components(adj + adj.T, directed=False)
+    he = faces[:, [0, 1, 1, 2, 2, 0]].reshape(m, 3, 2)
+    he_dir = np.where(he[:, :, 0] < he[:, :, 1], 1, -1)
+    eid = np.flatnonzero(manifold)
+    ka = np.argmax(face_edges[fa] == eid[:, None], axis=1)
+    kb = np.argmax(face_edges[fb] == eid[:, None], axis=1)
+    bad = he_dir[fa, ka] == he_dir[fb, kb]
+    rel = sparse.coo_matrix((np.where(bad, 2, 1).astype(np.int8), (fa, fb)), shape=(m, m))
+    rel = rel.tocsr()
+    rel = rel.maximum(rel.T).tocsr()
+    fl = [False] * m
+    for c in range(ncomp):
+        root = int(np.flatnonzero(comp == c)[0])
+        order, pred = csgraph.breadth_first_order(rel, root, directed=False,
+                                                  return_predecessors=True)
+        if len(order) < 2:
+            continue
+        nodes = order[1:]
+        inc = np.asarray(rel[pred[nodes], nodes]).ravel() == 2
+        for node, p, x in zip(nodes.tolist(), pred[nodes].tolist(), inc.tolist()):
+            fl[node] = fl[p] ^ x
+    flip = np.asarray(fl, dtype=bool)
+    faces[flip] = faces[flip][:, ::-1]
+    tri = vertices[faces]
+    vol = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
+    inward = np.bincount(comp, weights=vol, minlength=ncomp) < 0
+    faces[inward[comp]] = faces[inward[comp]][:, ::-1]
+    return faces, ncomp
+
+
+def test_orientation_equals_the_per_component_search():
+    rng = np.random.RandomState(3)
+    parts = [trimesh.creation.icosphere(2), trimesh.creation.box((2, 3, 4)),
+             trimesh.creation.annulus(1, 2, 1, sections=24)]
+    for k, p in enumerate(parts):
+        p.apply_translation((5 * k, 0, 0))
+    # a Moebius strip: no consistent winding, the search tree decides
+    u = np.linspace(0, 2 * np.pi, 41)[:-1]
+    ring = np.stack([np.cos(u), np.sin(u), np.zeros_like(u)], axis=1) * 3 + [0, 8, 0]
+    axis = np.stack([np.cos(u / 2) * np.cos(u), np.cos(u / 2) * np.sin(u), np.sin(u / 2)], 1)
+    mv = np.vstack([ring + 0.5 * axis, ring - 0.5 * axis])
+    n = len(u)
+    mf = [[i, (i + 1) % n, n + i] for i in range(n - 1)]
+    mf += [[(i + 1) % n, n + (i + 1) % n, n + i] for i in range(n - 1)]
+    mf += [[n - 1, n, 2 * n - 1], [n, 0, 2 * n - 1]]  # the half twist closes the strip
+    v = np.vstack([p.vertices for p in parts] + [mv])
+    offs = np.cumsum([0] + [len(p.vertices) for p in parts])
+    f = np.vstack([p.faces + o for p, o in zip(parts, offs)] + [np.asarray(mf) + offs[-1]])
+    f = np.vstack([f, f[:3]])  # non-manifold edges too
+    flipped = rng.rand(len(f)) < 0.4
+    f[flipped] = f[flipped][:, ::-1]
+    got, ncomp = meshprep.orient_faces(v, f.copy())
+    want, ncomp0 = _previous_orient(v, f)
+    assert ncomp == ncomp0 >= 4
+    assert np.array_equal(got, want)
+
+
+def test_clean_unique_rows_equal_numpy_unique():
+    rng = np.random.RandomState(0)
+    a = rng.randint(0, 5, size=(3000, 3)).astype(np.int64)
+    a[::7] *= 1_000_000_007
+    _, first, inverse = np.unique(a, axis=0, return_index=True, return_inverse=True)
+    got_first, got_inverse = meshprep._unique_rows(a)
+    assert np.array_equal(got_first, first) and np.array_equal(got_inverse, inverse.ravel())
+
+
 def test_refinement_is_conforming():
     box = trimesh.creation.box((40, 20, 100))
     m = meshprep.prepare_arrays(box.vertices, box.faces, max_edge=3.0)
