@@ -359,12 +359,17 @@ class _Direction:
         # faces by a window on their sorted lower ends, the few long ones (CAD) every time
         ft = self.t_all[body.f]
         self._fmin, self._fmax = ft.min(axis=1), ft.max(axis=1)
-        self._short = max(self.tmax - self.tmin, 1e-300) / 256
-        long = self._fmax - self._fmin > self._short
+        # "short": up to the 99th percentile of the spans, so the window is a few faces wide
+        span = self._fmax - self._fmin
+        self._index_spans(max(float(np.quantile(span, 0.99)), 1e-9 * (self.tmax - self.tmin),
+                              1e-300))
+
+    def _index_spans(self, short: float) -> None:
+        self._short = short
+        long = self._fmax - self._fmin > short
         self._long = np.flatnonzero(long)
-        short = np.flatnonzero(~long)
-        order = np.argsort(self._fmin[short], kind="stable")
-        self._by_min = short[order]
+        rest = np.flatnonzero(~long)
+        self._by_min = rest[np.argsort(self._fmin[rest], kind="stable")]
         self._min_sorted = self._fmin[self._by_min]
 
     def _crossing_faces(self, t) -> np.ndarray:
@@ -377,7 +382,7 @@ class _Direction:
         return cand
 
     def slice_at(self, t):
-        loops, chains = self.body.slicer.loops_from_distances(self.t_all - t,
+        loops, chains = self.body.slicer.loops_from_distances(self.t_all, level=t,
                                                               faces=self._crossing_faces(t))
         # an open mesh leaves a loop as a chain: closed when its ends nearly meet
         for ch in chains:

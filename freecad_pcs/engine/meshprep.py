@@ -186,14 +186,38 @@ def _triangle_areas(v: np.ndarray, f: np.ndarray) -> np.ndarray:
 
 
 def _unique_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``np.unique(a, axis=0, return_index=True, return_inverse=True)[1:]`` for (n, 3) int
-    rows, without the structured-array sort: the unique rows in lexicographic order, the index
-    of each one's first occurrence, and each row's unique index."""
-    order = np.lexsort((a[:, 2], a[:, 1], a[:, 0]))  # stable: first occurrences lead
-    s = a[order]
+    """``np.unique(a, axis=0, return_index=True, return_inverse=True)[1:]`` for (n, k) int
+    rows, without the structured-array sort: the index of each unique row's first occurrence
+    (unique rows in lexicographic order) and each row's unique index. Non-negative columns are
+    packed into as few 63-bit sort keys as they fit in."""
+    a = np.asarray(a, dtype=np.int64)
+    keys = []
+    if len(a) and a.min() >= 0:
+        bits = [max(int(c).bit_length(), 1) for c in a.max(axis=0)]
+        key, used = None, 0
+        for col, b in enumerate(bits):
+            if key is not None and used + b <= 63:
+                key = (key << np.int64(b)) | a[:, col]
+                used += b
+            else:
+                if key is not None:
+                    keys.append(key)
+                key, used = a[:, col].copy(), b
+        keys.append(key)
+    else:
+        keys = [a[:, col] for col in range(a.shape[1])]
+    if len(keys) == 1:
+        order = np.argsort(keys[0], kind="stable")  # stable: first occurrences lead
+    else:
+        order = np.lexsort(keys[::-1])
     new = np.empty(len(a), dtype=bool)
     new[:1] = True
-    np.any(s[1:] != s[:-1], axis=1, out=new[1:])
+    if len(keys) == 1:
+        s = keys[0][order]
+        np.not_equal(s[1:], s[:-1], out=new[1:])
+    else:
+        s = a[order]
+        np.any(s[1:] != s[:-1], axis=1, out=new[1:])
     inverse = np.empty(len(a), dtype=np.int64)
     inverse[order] = np.cumsum(new) - 1
     return order[new], inverse
@@ -264,8 +288,7 @@ def edge_topology(faces: np.ndarray, n_vertices: int):
     """
     m = len(faces)
     he = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    hs = np.sort(he, axis=1)
-    key = hs[:, 0] * np.int64(n_vertices) + hs[:, 1]
+    key = np.minimum(he[:, 0], he[:, 1]) * np.int64(n_vertices) + np.maximum(he[:, 0], he[:, 1])
     # one stable sort of the half-edge keys gives the unique edges, each half-edge's edge and
     # the half-edges of each edge in index order
     order = np.argsort(key, kind="stable")

@@ -79,17 +79,20 @@ class MeshSlicer:
         d = (self.v - np.asarray(origin, dtype=np.float64)) @ n
         return self.loops_from_distances(d, min_points)
 
-    def loops_from_distances(self, d, min_points: int = 3, faces=None) -> tuple[list, list]:
-        """As :meth:`loops`, given every vertex's signed distance ``d`` to the plane.
+    def loops_from_distances(self, d, min_points: int = 3, faces=None,
+                             level: float = 0.0) -> tuple[list, list]:
+        """As :meth:`loops`, given every vertex's signed distance ``d - level`` to the plane.
 
         ``faces``: indices of faces that include every face the plane crosses (a face is
-        crossed when its vertices' ``d >= 0`` differ), increasing; only those are looked at
-        (the same loops as the whole mesh gives, at the cost of the candidates).
+        crossed when its vertices' ``d - level >= 0`` differ), increasing; only those are
+        looked at (the same loops as the whole mesh gives, at the cost of the candidates).
         """
-        pos = d >= 0
         ea, eb = self.edges[:, 0], self.edges[:, 1]
         fe = self.face_edges
         if faces is None:
+            if level:
+                d, level = d - level, 0.0
+            pos = d >= 0
             crossed = pos[ea] != pos[eb]
             if not crossed.any():
                 return [], []
@@ -107,7 +110,7 @@ class MeshSlicer:
             dst = np.searchsorted(ids, e_up)
         else:
             faces = np.asarray(faces, dtype=np.int64)
-            P = pos[self.f[faces]]
+            P = (d[self.f[faces]] - level) >= 0
             down = P & ~np.roll(P, -1, axis=1)
             up = ~P & np.roll(P, -1, axis=1)
             hit = np.flatnonzero(down.any(axis=1))
@@ -120,7 +123,7 @@ class MeshSlicer:
             ids = np.unique(np.concatenate([e_down, e_up]))
             src = np.searchsorted(ids, e_down)
             dst = np.searchsorted(ids, e_up)
-        da, db = d[ea[ids]], d[eb[ids]]
+        da, db = d[ea[ids]] - level, d[eb[ids]] - level
         t = da / (da - db)
         pts = self.v[ea[ids]] + t[:, None] * (self.v[eb[ids]] - self.v[ea[ids]])
         m = len(ids)

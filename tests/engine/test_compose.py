@@ -143,15 +143,20 @@ def test_windowed_slices_equal_whole_mesh_slices():
     n = 0
     for d in ([0, 0, 1], [1, 0, 0], [0.3, 0.2, 0.93]):
         D = compose._Direction(0, np.asarray(d) / np.linalg.norm(d), body, compose.ComposeParams())
-        assert len(D._long) > 0  # the plate's big triangles
-        for t in np.linspace(D.tmin, D.tmax, 23):
-            whole = body.slicer.loops_from_distances(D.t_all - t)
-            fast = body.slicer.loops_from_distances(D.t_all - t, faces=D._crossing_faces(t))
-            for a, b in zip(whole, fast):
-                assert len(a) == len(b)
-                assert all(np.array_equal(x, y) for x, y in zip(a, b))
-            n += len(whole[0])
-    assert n > 40
+        long_faces = []
+        for short in (D._short, 0.01 * D._short):  # as built, and most faces "long"
+            D._index_spans(short)
+            long_faces.append(len(D._long))
+            for t in np.linspace(D.tmin, D.tmax, 23):
+                whole = body.slicer.loops_from_distances(D.t_all - t)
+                fast = body.slicer.loops_from_distances(D.t_all, faces=D._crossing_faces(t),
+                                                        level=t)
+                for a, b in zip(whole, fast):
+                    assert len(a) == len(b)
+                    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+                n += len(whole[0])
+        assert long_faces[1] > long_faces[0]
+    assert n > 80
 
 
 def test_raster_even_odd_fill():
