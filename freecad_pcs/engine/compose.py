@@ -732,10 +732,12 @@ def select_features(cands, occ, params: ComposeParams):
 
 class _Body:
     def __init__(self, v, f, comps, params):
-        fidx = np.concatenate(comps)
-        used, local = np.unique(f[fidx], return_inverse=True)
-        self.f = local.reshape(-1, 3)
-        self.v = v[used]
+        sub = f[np.concatenate(comps)]
+        # the vertices used, in order, and the faces on them (np.unique's answer, no sort)
+        mask = np.zeros(len(v), dtype=bool)
+        mask[sub.ravel()] = True
+        self.f = (np.cumsum(mask) - 1)[sub]
+        self.v = v[mask]
         v = self.v
         tri = v[self.f]
         cr = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -760,8 +762,7 @@ def prepare_for_compose(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
     from freecad_pcs.engine import meshprep
 
     v, f = meshprep.validate_arrays(vertices, faces)
-    v, f, _, _ = meshprep.clean_arrays(v, f)
-    f, _ = meshprep.orient_faces(v, f)
+    v, f, _, _, _ = meshprep.clean_and_orient(v, f)
     return v, f
 
 

@@ -273,6 +273,41 @@ def clean_arrays(v: np.ndarray, f: np.ndarray, name: str = "mesh"):
     return v3, f3, face_map, stats
 
 
+#: The last :func:`clean_and_orient` result, by the input arrays' content (one entry).
+_PREPARED: dict = {}
+
+
+def _digest(v: np.ndarray, f: np.ndarray) -> tuple:
+    import hashlib
+
+    h = hashlib.blake2b(digest_size=16)
+    for a in (v, f):
+        a = np.ascontiguousarray(a)
+        h.update(f"{a.dtype.str}{a.shape}".encode())
+        h.update(memoryview(a).cast("B"))
+    return (h.hexdigest(),)
+
+
+def clean_and_orient(v: np.ndarray, f: np.ndarray, name: str = "mesh"):
+    """:func:`clean_arrays`, then :func:`orient_faces`: ``(vertices, faces, face_map, stats,
+    n_components)``.
+
+    The last result is kept, by the arrays' content: the compose stage prepares the input mesh
+    the same way the working mesh was prepared (same steps, same arrays), and at 2M faces
+    these two steps take 10 s. Each call gets its own copies.
+    """
+    key = _digest(v, f)
+    hit = _PREPARED.get(key)
+    if hit is None:
+        v2, f2, fmap, stats = clean_arrays(v, f, name)
+        f2, ncomp = orient_faces(v2, f2)
+        hit = (v2, f2, fmap, stats, ncomp)
+        _PREPARED.clear()
+        _PREPARED[key] = hit
+    v2, f2, fmap, stats, ncomp = hit
+    return v2.copy(), f2.copy(), fmap.copy(), dict(stats), ncomp
+
+
 # ----------------------------------------------------------------------------- topology
 
 
@@ -568,14 +603,13 @@ def prepare_arrays(vertices, faces, *, path: str = "", max_edge: float | None = 
     name = name or (os.path.basename(path) if path else "mesh")
     v, f = validate_arrays(vertices, faces, name)
     n_in_v, n_in_f = len(v), len(f)
-    v, f, fmap, stats = clean_arrays(v, f, name)
+    v, f, fmap, stats, ncomp = clean_and_orient(v, f, name)
     warnings = []
     if stats["degenerate_faces"]:
         warnings.append(f"dropped {stats['degenerate_faces']} degenerate faces")
     if stats["duplicate_faces"]:
         warnings.append(f"dropped {stats['duplicate_faces']} duplicate faces")
     diag = float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
-    f, ncomp = orient_faces(v, f)
     refined = False
     if refine:
         edges, _, _, _ = edge_topology(f, len(v))
