@@ -211,3 +211,15 @@ def test_mesh_info_counts(tmp_path):
     info = meshprep.load_mesh(path).info()
     assert info["vertices"] == 8 and info["faces"] == 12
     assert info["bbox_diagonal"] == pytest.approx(np.sqrt(3))
+
+
+def test_vertex_normals_equal_the_add_at_sums():
+    m = trimesh.creation.icosphere(3)
+    v, f = np.asarray(m.vertices), np.asarray(m.faces, dtype=np.int64)
+    vn, _, _, _ = meshprep.vertex_normals_area_weighted(v, f)
+    cr = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    want = np.zeros_like(v)
+    for k in range(3):
+        np.add.at(want, f[:, k], cr)
+    want /= np.maximum(np.linalg.norm(want, axis=1), 1e-300)[:, None]
+    assert np.array_equal(vn, want)
