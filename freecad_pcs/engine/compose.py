@@ -87,13 +87,15 @@ def face_components(faces: np.ndarray, n_vertices: int) -> list[np.ndarray]:
     """Face index arrays of the connected components (faces sharing a vertex), largest first."""
     f = np.asarray(faces, dtype=np.int64)
     m = len(f)
-    # faces sharing a vertex are connected (robust to non-manifold seams)
-    rows = np.repeat(np.arange(m), 3)
-    inc = sparse.coo_matrix((np.ones(3 * m), (rows, f.ravel())), shape=(m, n_vertices)).tocsr()
-    vcomp_graph = inc.T @ inc
-    ncomp, vlab = csgraph.connected_components(vcomp_graph, directed=False)
+    # faces sharing a vertex are connected (robust to non-manifold seams): the components of
+    # the graph of the faces' edges on the vertices
+    graph = sparse.coo_matrix((np.ones(2 * m), (f[:, :2].ravel(), f[:, 1:].ravel())),
+                              shape=(n_vertices, n_vertices))
+    ncomp, vlab = csgraph.connected_components(graph, directed=False)
     flab = vlab[f[:, 0]]
-    comps = [np.flatnonzero(flab == c) for c in range(ncomp)]
+    order = np.argsort(flab, kind="stable")
+    cuts = np.searchsorted(flab[order], np.arange(ncomp + 1))
+    comps = [order[cuts[c]:cuts[c + 1]] for c in range(ncomp)]
     comps.sort(key=len, reverse=True)
     return comps
 
@@ -158,7 +160,7 @@ def candidate_directions(normals, areas, extra=(), max_directions: int = 4,
         if len(idx) == 0:
             break
         c = n[idx]
-        score = (np.abs(c @ n[rest].T) > np.cos(np.radians(3))) @ a[rest]
+        score = _cluster_scores(c, n[rest], a[rest])
         best = int(np.argmax(score))
         if score[best] < 0.02 * total:
             break
@@ -204,6 +206,21 @@ def candidate_directions(normals, areas, extra=(), max_directions: int = 4,
             break
         added += int(add(out, np.asarray(d, dtype=float), src))
     return out
+
+
+def _cluster_scores(c, n, a, block: int = 250_000) -> np.ndarray:
+    """Area of the normals ``n`` within 3 degrees of each of ``c`` (up to sign): (len(c),).
+
+    In blocks of ``block`` normals, so a 2M-face mesh does not make a (150, 2M) matrix (2.4 GB);
+    a mesh of up to ``block`` faces is one block (the same sums as the single product).
+    """
+    cos3 = np.cos(np.radians(3))
+    if len(n) <= block:
+        return (np.abs(c @ n.T) > cos3) @ a
+    score = np.zeros(len(c))
+    for s in range(0, len(n), block):
+        score += (np.abs(c @ n[s:s + block].T) > cos3) @ a[s:s + block]
+    return score
 
 
 def set_directions(sets) -> list[tuple[np.ndarray, str]]:
@@ -343,9 +360,35 @@ class _Direction:
         self.frame = Raster.frame(lo - pad, hi + pad, params.raster_cells)
         self.size = float((hi - lo).max())
         self.layers = []  # (t0, t1, loops2d, depth, raster)
+        # the faces' spans along d, so a slice looks only at the faces it can cross: short
+        # faces by a window on their sorted lower ends, the few long ones (CAD) every time
+        ft = self.t_all[body.f]
+        self._fmin, self._fmax = ft.min(axis=1), ft.max(axis=1)
+        # "short": up to the 99th percentile of the spans, so the window is a few faces wide
+        span = self._fmax - self._fmin
+        self._index_spans(max(float(np.quantile(span, 0.99)), 1e-9 * (self.tmax - self.tmin),
+                              1e-300))
+
+    def _index_spans(self, short: float) -> None:
+        self._short = short
+        long = self._fmax - self._fmin > short
+        self._long = np.flatnonzero(long)
+        rest = np.flatnonzero(~long)
+        self._by_min = rest[np.argsort(self._fmin[rest], kind="stable")]
+        self._min_sorted = self._fmin[self._by_min]
+
+    def _crossing_faces(self, t) -> np.ndarray:
+        """Increasing indices of faces holding every face the plane at ``t`` crosses
+        (``fmin < t <= fmax``)."""
+        i0, i1 = np.searchsorted(self._min_sorted, [t - 2 * self._short, t], side="left")
+        cand = np.concatenate([self._by_min[i0:i1], self._long])
+        cand = cand[(self._fmin[cand] < t) & (self._fmax[cand] >= t)]
+        cand.sort()
+        return cand
 
     def slice_at(self, t):
-        loops, chains = self.body.slicer.loops_from_distances(self.t_all - t)
+        loops, chains = self.body.slicer.loops_from_distances(self.t_all, level=t,
+                                                              faces=self._crossing_faces(t))
         # an open mesh leaves a loop as a chain: closed when its ends nearly meet
         for ch in chains:
             if len(ch) >= 3 and np.linalg.norm(ch[0] - ch[-1]) <= 0.02 * self.size:
@@ -694,10 +737,12 @@ def select_features(cands, occ, params: ComposeParams):
 
 class _Body:
     def __init__(self, v, f, comps, params):
-        fidx = np.concatenate(comps)
-        used, local = np.unique(f[fidx], return_inverse=True)
-        self.f = local.reshape(-1, 3)
-        self.v = v[used]
+        sub = f[np.concatenate(comps)]
+        # the vertices used, in order, and the faces on them (np.unique's answer, no sort)
+        mask = np.zeros(len(v), dtype=bool)
+        mask[sub.ravel()] = True
+        self.f = (np.cumsum(mask) - 1)[sub]
+        self.v = v[mask]
         v = self.v
         tri = v[self.f]
         cr = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -722,8 +767,7 @@ def prepare_for_compose(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
     from freecad_pcs.engine import meshprep
 
     v, f = meshprep.validate_arrays(vertices, faces)
-    v, f, _, _ = meshprep.clean_arrays(v, f)
-    f, _ = meshprep.orient_faces(v, f)
+    v, f, _, _, _ = meshprep.clean_and_orient(v, f)
     return v, f
 
 

@@ -185,6 +185,44 @@ def _triangle_areas(v: np.ndarray, f: np.ndarray) -> np.ndarray:
     return 0.5 * np.linalg.norm(cr, axis=1)
 
 
+def _unique_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(a, axis=0, return_index=True, return_inverse=True)[1:]`` for (n, k) int
+    rows, without the structured-array sort: the index of each unique row's first occurrence
+    (unique rows in lexicographic order) and each row's unique index. Non-negative columns are
+    packed into as few 63-bit sort keys as they fit in."""
+    a = np.asarray(a, dtype=np.int64)
+    keys = []
+    if len(a) and a.min() >= 0:
+        bits = [max(int(c).bit_length(), 1) for c in a.max(axis=0)]
+        key, used = None, 0
+        for col, b in enumerate(bits):
+            if key is not None and used + b <= 63:
+                key = (key << np.int64(b)) | a[:, col]
+                used += b
+            else:
+                if key is not None:
+                    keys.append(key)
+                key, used = a[:, col].copy(), b
+        keys.append(key)
+    else:
+        keys = [a[:, col] for col in range(a.shape[1])]
+    if len(keys) == 1:
+        order = np.argsort(keys[0], kind="stable")  # stable: first occurrences lead
+    else:
+        order = np.lexsort(keys[::-1])
+    new = np.empty(len(a), dtype=bool)
+    new[:1] = True
+    if len(keys) == 1:
+        s = keys[0][order]
+        np.not_equal(s[1:], s[:-1], out=new[1:])
+    else:
+        s = a[order]
+        np.any(s[1:] != s[:-1], axis=1, out=new[1:])
+    inverse = np.empty(len(a), dtype=np.int64)
+    inverse[order] = np.cumsum(new) - 1
+    return order[new], inverse
+
+
 def clean_arrays(v: np.ndarray, f: np.ndarray, name: str = "mesh"):
     """Merge duplicate vertices, drop degenerate and duplicate faces, drop unused vertices.
 
@@ -201,8 +239,7 @@ def clean_arrays(v: np.ndarray, f: np.ndarray, name: str = "mesh"):
         raise MeshError(f"{name}: all vertices coincide (zero-size mesh)")
     # merge vertices that coincide to 1e-9 of the size
     q = np.round((v - v.min(axis=0)) / (diag * 1e-9)).astype(np.int64)
-    _, first, inverse = np.unique(q, axis=0, return_index=True, return_inverse=True)
-    inverse = inverse.reshape(-1)
+    first, inverse = _unique_rows(q)
     v2 = v[first]
     f2 = inverse[f]
     n_merged = len(v) - len(v2)
@@ -217,7 +254,7 @@ def clean_arrays(v: np.ndarray, f: np.ndarray, name: str = "mesh"):
     f2, face_map = f2[keep], face_map[keep]
     # duplicate faces (same vertex set, either winding)
     key = np.sort(f2, axis=1)
-    _, uidx = np.unique(key, axis=0, return_index=True)
+    uidx, _ = _unique_rows(key)
     uidx = np.sort(uidx)
     n_dup = len(f2) - len(uidx)
     f2, face_map = f2[uidx], face_map[uidx]
@@ -236,6 +273,41 @@ def clean_arrays(v: np.ndarray, f: np.ndarray, name: str = "mesh"):
     return v3, f3, face_map, stats
 
 
+#: The last :func:`clean_and_orient` result, by the input arrays' content (one entry).
+_PREPARED: dict = {}
+
+
+def _digest(v: np.ndarray, f: np.ndarray) -> tuple:
+    import hashlib
+
+    h = hashlib.blake2b(digest_size=16)
+    for a in (v, f):
+        a = np.ascontiguousarray(a)
+        h.update(f"{a.dtype.str}{a.shape}".encode())
+        h.update(memoryview(a).cast("B"))
+    return (h.hexdigest(),)
+
+
+def clean_and_orient(v: np.ndarray, f: np.ndarray, name: str = "mesh"):
+    """:func:`clean_arrays`, then :func:`orient_faces`: ``(vertices, faces, face_map, stats,
+    n_components)``.
+
+    The last result is kept, by the arrays' content: the compose stage prepares the input mesh
+    the same way the working mesh was prepared (same steps, same arrays), and at 2M faces
+    these two steps take 10 s. Each call gets its own copies.
+    """
+    key = _digest(v, f)
+    hit = _PREPARED.get(key)
+    if hit is None:
+        v2, f2, fmap, stats = clean_arrays(v, f, name)
+        f2, ncomp = orient_faces(v2, f2)
+        hit = (v2, f2, fmap, stats, ncomp)
+        _PREPARED.clear()
+        _PREPARED[key] = hit
+    v2, f2, fmap, stats, ncomp = hit
+    return v2.copy(), f2.copy(), fmap.copy(), dict(stats), ncomp
+
+
 # ----------------------------------------------------------------------------- topology
 
 
@@ -251,16 +323,22 @@ def edge_topology(faces: np.ndarray, n_vertices: int):
     """
     m = len(faces)
     he = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    hs = np.sort(he, axis=1)
-    key = hs[:, 0] * np.int64(n_vertices) + hs[:, 1]
-    ukey, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
-    inverse = inverse.reshape(-1)
+    key = np.minimum(he[:, 0], he[:, 1]) * np.int64(n_vertices) + np.maximum(he[:, 0], he[:, 1])
+    # one stable sort of the half-edge keys gives the unique edges, each half-edge's edge and
+    # the half-edges of each edge in index order
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    first = np.empty(len(ks), dtype=bool)
+    first[:1] = True
+    np.not_equal(ks[1:], ks[:-1], out=first[1:])
+    starts = np.flatnonzero(first)
+    ukey = ks[starts]
+    counts = np.diff(np.append(starts, len(ks)))
+    inverse = np.empty(len(ks), dtype=np.int64)
+    inverse[order] = np.cumsum(first) - 1
     edges = np.stack([ukey // n_vertices, ukey % n_vertices], axis=1)
     face_edges = inverse.reshape(m, 3)
     face_of_he = np.repeat(np.arange(m), 3)
-    order = np.argsort(inverse, kind="stable")
-    inv_sorted = inverse[order]
-    starts = np.searchsorted(inv_sorted, np.arange(len(ukey)))
     edge_faces = np.full((len(ukey), 2), -1, dtype=np.int64)
     edge_faces[:, 0] = face_of_he[order[starts]]
     has2 = counts >= 2
@@ -295,19 +373,31 @@ def orient_faces(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, i
         (np.where(inconsistent_edge, 2, 1).astype(np.int8), (fa, fb)), shape=(m, m)
     ).tocsr()
     rel = rel.maximum(rel.T).tocsr()
-    fl = [False] * m
-    for c in range(ncomp):
-        root = int(np.flatnonzero(comp == c)[0])
-        order, pred = csgraph.breadth_first_order(rel, root, directed=False,
-                                                  return_predecessors=True)
-        if len(order) < 2:
-            continue
-        nodes = order[1:]
-        inc = np.asarray(rel[pred[nodes], nodes]).ravel() == 2
-        # flip[node] = flip[pred[node]] xor inc: walk the BFS order (parents come first)
-        for node, p, x in zip(nodes.tolist(), pred[nodes].tolist(), inc.tolist()):
-            fl[node] = fl[p] ^ x
-    flip = np.asarray(fl, dtype=bool)
+    # one breadth-first search for all components: from a extra node m joined to each
+    # component's first face (by a consistent edge), so each component's BFS tree is the one a
+    # search from that face alone gives (the queue keeps each component's order)
+    _, roots = np.unique(comp, return_index=True)
+    rows = np.concatenate([rel.indptr[1:] - rel.indptr[:-1], [0]])
+    link = sparse.coo_matrix((np.ones(len(roots), dtype=rel.dtype),
+                              (roots, np.full(len(roots), m))), shape=(m + 1, m + 1))
+    rel_x = sparse.csr_matrix((rel.data, rel.indices, np.concatenate([[0], np.cumsum(rows)])),
+                              shape=(m + 1, m + 1))
+    rel_x = (rel_x + link + link.T).tocsr()
+    _, pred = csgraph.breadth_first_order(rel_x, m, directed=False, return_predecessors=True)
+    nodes = np.arange(m)
+    par = pred[:m].astype(np.int64)
+    # flip[node] = flip[pred[node]] xor (the tree edge is inconsistent): the xor of the edges on
+    # the path to the extra node, by pointer doubling
+    val = np.asarray(rel_x[par, nodes]).ravel() == 2
+    val = np.append(val, False)
+    par = np.append(par, m)
+    while True:
+        top = par[par]
+        if np.array_equal(top, par):
+            break
+        val = val ^ val[par]
+        par = top
+    flip = val[:m]
     faces[flip] = faces[flip][:, ::-1]
     # outward: signed volume per component
     tri = vertices[faces]
@@ -398,9 +488,11 @@ def vertex_normals_area_weighted(v: np.ndarray, f: np.ndarray):
     dbl = np.linalg.norm(cr, axis=1)
     fn = cr / np.maximum(dbl, 1e-300)[:, None]
     area = 0.5 * dbl
-    vn = np.zeros_like(v)
-    for k in range(3):
-        np.add.at(vn, f[:, k], cr)
+    # the sums of np.add.at over corners 0, 1, 2 in turn, in the same order (bincount adds in
+    # array order), 7x faster
+    idx = f.T.ravel()
+    vn = np.stack([np.bincount(idx, weights=np.tile(cr[:, c], 3), minlength=len(v))
+                   for c in range(3)], axis=1)
     ln = np.linalg.norm(vn, axis=1)
     vn = vn / np.maximum(ln, 1e-300)[:, None]
     varea = np.bincount(f.ravel(), weights=np.repeat(area / 3.0, 3), minlength=len(v))
@@ -513,14 +605,13 @@ def prepare_arrays(vertices, faces, *, path: str = "", max_edge: float | None = 
     name = name or (os.path.basename(path) if path else "mesh")
     v, f = validate_arrays(vertices, faces, name)
     n_in_v, n_in_f = len(v), len(f)
-    v, f, fmap, stats = clean_arrays(v, f, name)
+    v, f, fmap, stats, ncomp = clean_and_orient(v, f, name)
     warnings = []
     if stats["degenerate_faces"]:
         warnings.append(f"dropped {stats['degenerate_faces']} degenerate faces")
     if stats["duplicate_faces"]:
         warnings.append(f"dropped {stats['duplicate_faces']} duplicate faces")
     diag = float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
-    f, ncomp = orient_faces(v, f)
     refined = False
     if refine:
         edges, _, _, _ = edge_topology(f, len(v))
