@@ -52,6 +52,9 @@ MAX_INTERSECTION_POINTS = 4000
 #: Smallest relative change of volume an added / cut feature must make to count as done.
 VOLUME_TOLERANCE = 1e-9
 
+#: FreeCAD 0.20 refuses a PartDesign feature that makes several solids; 1.0 keeps one silently.
+_KEEPS_ONE_PIECE = tuple(int(v) for v in FreeCAD.Version()[:2]) >= (0, 21)
+
 #: Largest distance into u < 0 (relative to the loop) moved onto the axis of a revolve.
 AXIS_SNAP = 0.02
 
@@ -375,6 +378,80 @@ def _result_error(obj, before: float, role: str, single: bool,
     return None
 
 
+def _interior_point(solid):
+    """A point well inside ``solid``: its centre of mass when inside, else just under a face.
+
+    None when neither is found (then nothing is concluded about the solid).
+    """
+    size = solid.BoundBox.DiagonalLength
+    tol = 1e-9 * size
+    centre = solid.CenterOfMass
+    if solid.isInside(centre, tol, False):
+        return centre
+    eps = 1e-4 * size
+    for face in solid.Faces[:8]:
+        points, triangles = face.tessellate(0.05 * size)
+        for tri in triangles[:4]:
+            c = (points[tri[0]] + points[tri[1]] + points[tri[2]]) * (1.0 / 3.0)
+            n = face.normalAt(*face.Surface.parameter(c))
+            for q in (c - n * eps, c + n * eps):
+                if solid.isInside(q, tol, False):
+                    return q
+    return None
+
+
+def _pieces_error(obj, tip, role: str, before: float, after: float) -> str | None:
+    """Why ``obj``'s result lost pieces (FreeCAD >= 0.21), or None.
+
+    FreeCAD 0.20 refuses a PartDesign feature whose result has several solids ("Result has
+    multiple solids"); FreeCAD 1.0 keeps one of them without a word (a far boss, an island in a
+    hole, a Pocket splitting the Body simply vanish). Reported here as ``"... solids"`` like
+    0.20's refusal, so the same fallback (keep the loops that touch the Body) runs:
+
+    - add, first feature: the tool's own solids (several are separate pieces);
+    - add: the result is one connected piece of Body and tool, so it holds all of them only if
+      an inner point of every solid of the tool (and of the Body, unless the volumes tell) is
+      inside it (no boolean);
+    - cut: ``Body.cut(tool)`` done with Part, its solids counted (no cheaper exact test).
+
+    ``before`` / ``after`` are the Body's volumes before and after ``obj``. ``AddSubShape`` is
+    in the frame of the feature's ``Placement`` (0.20.2 and 1.0.0 alike). None when it cannot
+    tell (no tool shape, OCC fails).
+    """
+    if not _KEEPS_ONE_PIECE:
+        return None
+    try:
+        tool = obj.AddSubShape.copy()
+        if tool.isNull() or not tool.Solids:
+            return None
+        tool.Placement = obj.Placement.multiply(tool.Placement)
+        base = tip.Shape if tip is not None else None
+        if base is None or base.isNull() or not base.Solids:
+            n = len(tool.Solids) if role == "add" else 0
+            return f"{n} solids" if n > 1 else None
+        if role != "add":
+            n = len(base.cut(tool).Solids)
+            return f"{n} solids" if n > 1 else None
+        result = obj.Shape
+        tol = 1e-9 * result.BoundBox.DiagonalLength
+        pieces = list(tool.Solids)
+        # the result holds the Body iff it is no smaller, when the Body outweighs the whole
+        # tool (a result without the Body is a piece of the tool); else the Body is classified
+        v_tool = _solid_volume(tool)
+        v_tol = VOLUME_TOLERANCE * max(before, after)
+        if before <= v_tool + v_tol:
+            pieces += list(base.Solids)
+        elif after < before - v_tol:
+            return "separate solids: the Body's solid is not in the result"
+        inner = [_interior_point(s) for s in pieces]
+        lost = sum(1 for p in inner if p is not None and not result.isInside(p, tol, False))
+    except (RuntimeError, Part.OCCError):
+        return None
+    if lost:
+        return f"separate solids: {lost} piece(s) of the tool or Body not in the result"
+    return None
+
+
 def _on_plus_side(obj, plane: dict) -> bool | None:
     """True if the shape a PartDesign feature adds or cuts lies on the ``+normal`` side.
 
@@ -457,10 +534,14 @@ def _body_feature(doc, body, feature, loops, entry, volume, tip):
             obj.Reversed = not obj.Reversed
             _recompute(doc)
     error = _result_error(obj, volume, role, single=True, check_valid=False)
+    after = None
+    if error is None:
+        after = _solid_volume(obj.Shape)
+        error = _pieces_error(obj, tip, role, volume, after)
     if error is None:
         sk.Visibility = False
         entry["ok"] = True
-        return _solid_volume(obj.Shape)
+        return after
     error += _sketch_state(sk)
     _remove(doc, [obj, sk], body)
     entry.update(object=None, sketch=None, error=error)
