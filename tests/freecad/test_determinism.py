@@ -5,6 +5,7 @@ same stage inside freecadcmd 478).
 
 import json
 import os
+import re
 import unittest
 
 import Mesh
@@ -19,11 +20,31 @@ MESH = os.path.join(os.path.dirname(repo_root()), "shared", "data", "meshes", "r
                     "round.stl")
 
 
-def _stable(result) -> str:
+#: Below this a number is float noise (round.stl is 5 x 5 x 61 mm): with the two loaders' vertex
+#: orders, a zero component of a direction comes out on Debian 13 (numpy 2.2) as -9.9e-37 from
+#: one and -9.1e-23 from the other (and fit errors of ~1e-15 differ); Debian 12 (numpy 1.24)
+#: gives the same bits for both. Only the loader test tolerates it: two runs must be identical.
+NOISE = 1e-9
+_TINY = re.compile(r"-?\d+(?:\.\d+)?e-(?:[1-9]\d+)")
+
+
+def _denoise(obj):
+    if isinstance(obj, float):
+        return 0.0 if abs(obj) < NOISE else obj
+    if isinstance(obj, str):  # a direction printed in a feature's "source"
+        return _TINY.sub(lambda m: "0" if abs(float(m.group())) < NOISE else m.group(), obj)
+    if isinstance(obj, dict):
+        return {k: _denoise(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_denoise(v) for v in obj]
+    return obj
+
+
+def _stable(result, denoise: bool = False) -> str:
     doc = result.to_dict(include_timings=False)
     doc.get("model", {}).pop("seconds", None)
     doc["mesh"].pop("vertices", None)  # the input's own count: FreeCAD merges, trimesh not
-    return json.dumps(doc, sort_keys=True)
+    return json.dumps(_denoise(doc) if denoise else doc, sort_keys=True)
 
 
 class TestSameAnswer(unittest.TestCase):
@@ -46,7 +67,7 @@ class TestSameAnswer(unittest.TestCase):
         r1, _ = analyze_mesh((v1, f1), self.params)
         r2, _ = analyze_mesh((v2, f2), self.params)
         self.assertEqual(len(r1.sections), len(r2.sections))
-        self.assertEqual(_stable(r1), _stable(r2))
+        self.assertEqual(_stable(r1, denoise=True), _stable(r2, denoise=True))
 
     def test_two_runs_give_the_same_result(self):
         a, _ = analyze_mesh(MESH, self.params)
