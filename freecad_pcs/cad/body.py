@@ -42,6 +42,7 @@ import numpy as np
 import Part
 
 from freecad_pcs.cad import geometry, sketch
+from freecad_pcs.engine.slices import _crossings, _orient, loops_cross, self_intersects  # noqa: F401
 
 #: Relative size (of the loop) under which a coordinate counts as zero; also point merging.
 LOOP_TOLERANCE = 1e-9
@@ -116,60 +117,6 @@ def signed_area(p: np.ndarray) -> float:
     """Shoelace area of the closed polyline ``p`` ((n, 2)); > 0 counter-clockwise."""
     q = np.roll(p, -1, axis=0)
     return 0.5 * float(np.sum(p[:, 0] * q[:, 1] - q[:, 0] * p[:, 1]))
-
-
-def _orient(p, q, r) -> np.ndarray:
-    """Twice the signed area of triangles ``p, q, r`` (broadcast over leading axes)."""
-    return ((q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1])
-            - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0]))
-
-
-def _crossings(a0, a1, b0, b1, eps: float) -> np.ndarray:
-    """``(len(a0), len(b0))`` bool: segment ``a0[i] a1[i]`` properly crosses ``b0[j] b1[j]``.
-
-    Orientations within ``eps`` of zero count as zero (touching is not crossing).
-    """
-    def sign(x):
-        return np.sign(np.where(np.abs(x) > eps, x, 0.0))
-
-    A0, A1 = a0[:, None, :], a1[:, None, :]
-    B0, B1 = b0[None, :, :], b1[None, :, :]
-    return ((sign(_orient(B0, B1, A0)) * sign(_orient(B0, B1, A1)) < 0)
-            & (sign(_orient(A0, A1, B0)) * sign(_orient(A0, A1, B1)) < 0))
-
-
-def self_intersects(p: np.ndarray, chunk: int = 256) -> bool:
-    """True if two non-adjacent edges of the closed polyline ``p`` ((n, 2)) cross."""
-    n = len(p)
-    if n < 4:
-        return False
-    size = float(np.linalg.norm(np.ptp(p, axis=0)))
-    eps = 1e-12 * size * size
-    a0, a1 = p, np.roll(p, -1, axis=0)
-    idx = np.arange(n)
-    for s in range(0, n, chunk):
-        hit = _crossings(a0[s:s + chunk], a1[s:s + chunk], a0, a1, eps)
-        i = idx[s:s + chunk, None]
-        gap = np.abs(i - idx[None, :])
-        hit &= (gap > 1) & (gap < n - 1)
-        if hit.any():
-            return True
-    return False
-
-
-def loops_cross(p: np.ndarray, q: np.ndarray, chunk: int = 256) -> bool:
-    """True if an edge of closed polyline ``p`` crosses an edge of ``q``."""
-    lo = np.maximum(p.min(axis=0), q.min(axis=0))
-    hi = np.minimum(p.max(axis=0), q.max(axis=0))
-    if np.any(lo > hi):
-        return False
-    size = float(np.linalg.norm(np.ptp(np.vstack([p, q]), axis=0)))
-    eps = 1e-12 * size * size
-    p1, q1 = np.roll(p, -1, axis=0), np.roll(q, -1, axis=0)
-    for s in range(0, len(p), chunk):
-        if _crossings(p[s:s + chunk], p1[s:s + chunk], q, q1, eps).any():
-            return True
-    return False
 
 
 def check_loop(p: np.ndarray) -> str | None:

@@ -5,13 +5,14 @@ A ``circle`` primitive becomes one circle with a ``Radius`` constraint and a fix
 coordinate is zero). A ``polygon`` primitive becomes lines and arcs joined by ``Coincident``
 constraints (``Tangent`` where a line runs smoothly into an arc, as in a slot),
 ``Horizontal``/``Vertical`` lines where they are, ``Parallel`` / ``Perpendicular`` between
-turned lines that are (in polygons without arcs), one ``Radius<k>`` per distinct arc radius (``Radius`` when there is one)
-with ``Equal`` for the other arcs of that radius (a rounded rectangle's four corners change
-together); a ``rectangle`` gets ``Width`` and ``Height`` distance constraints (and
-perpendicular sides when it is turned in its plane), so it is fully constrained. With
-``complete`` the vertices are placed by coordinates from the origin, the horizontal and
-vertical sides' positions first: a corner radius changed then stays inside the outline. Anything else is one B-spline: the engine's poles/knots/multiplicities when
-they fit the profile's points, otherwise a cubic interpolation of ``points2d``.
+turned lines that are (in polygons without arcs), one ``Radius<k>`` per distinct arc radius
+(``Radius`` when there is one) with ``Equal`` for the other arcs of that radius (a rounded
+rectangle's four corners change together); a ``rectangle`` gets ``Width`` and ``Height``
+distance constraints (and perpendicular sides when it is turned in its plane), so it is fully
+constrained. With ``complete`` the vertices are placed by coordinates from the origin, the
+horizontal and vertical sides' positions first: a corner radius changed then stays inside the
+outline. Anything else is one B-spline: the engine's poles/knots/multiplicities when they fit
+the profile's points, otherwise a cubic interpolation of ``points2d``.
 
 Named constraints are the redesign handles: ``sketch.setDatum("Radius", 12.0)`` then
 ``doc.recompute()`` changes the solid built on the sketch.

@@ -48,7 +48,8 @@ from scipy import sparse
 from scipy.sparse import csgraph
 
 from freecad_pcs.engine import occupancy
-from freecad_pcs.engine.slices import MeshSlicer, Raster, frame_of, loop_area, to_2d
+from freecad_pcs.engine.slices import (MeshSlicer, Raster, frame_of, loop_area, self_intersects,
+                                       to_2d)
 
 log = logging.getLogger(__name__)
 
@@ -950,7 +951,10 @@ def _designer_form(seq, cands, dirs, body, params, memo: dict | None = None) -> 
                 prim = None
             if prim is None:
                 if free_tol > 2e-4 * size:
-                    qs = simplify_loop(q, free_tol)
+                    thin = simplify_loop(q, free_tol)
+                    # thinning may cut across a narrow neck: keep the finer loop then
+                    if not self_intersects(thin) or self_intersects(qs):
+                        qs = thin
                 try:
                     prim = fit_primitive(qs, closed=True)
                 except (ValueError, np.linalg.LinAlgError, FloatingPointError):

@@ -339,3 +339,17 @@ def test_a_cache_shared_by_calls_gives_the_same_model():
         a.pop("seconds"), b.pop("seconds")
         assert json.dumps(a, sort_keys=True, default=str) == json.dumps(
             b, sort_keys=True, default=str)
+
+
+def test_loop_checks_in_the_engine():
+    square = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float)
+    bowtie = np.array([[0, 0], [10, 10], [10, 0], [0, 10]], float)
+    assert not slices.self_intersects(square) and slices.self_intersects(bowtie)
+    inner = square * 0.5 + 2.5
+    assert not slices.loops_cross(square, inner)
+    assert slices.loops_cross(square, inner + 5.0)
+    # a wavy loop thinned well below its waves' size stays a simple loop
+    t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+    r = 20 + 3 * np.sin(9 * t)
+    blob = np.column_stack([r * np.cos(t), r * np.sin(t)])
+    assert not slices.self_intersects(compose.simplify_loop(blob, 0.05))
