@@ -187,6 +187,17 @@ def clean_loops(feature: dict) -> tuple[list[dict], list[str]]:
                     [np.maximum(outline[:, 0], 0.0), outline[:, 1]]), closed=True)
                 loop = {**loop, "points2d": outline.tolist(), "primitive": None}
         why = check_loop(outline)
+        if why is not None and loop.get("primitive") and loop.get("points2d"):
+            # the primitive's segments may cross where its points do not (a fit across a
+            # narrow neck): the points then
+            plain = {**loop, "primitive": None}
+            try:
+                plain_outline = loop_outline(plain)
+            except (ValueError, TypeError):
+                plain_outline = None
+            if plain_outline is not None and check_loop(plain_outline) is None:
+                warnings.append(f"loop {k}: primitive {why}; using its points")
+                loop, outline, why = plain, plain_outline, None
         if why is not None:
             warnings.append(f"loop {k}: {why}")
             continue

@@ -212,6 +212,18 @@ class TestLoopChecks(ModelCase):
         for word in ("repeats loop 0", "crosses loop 0", "fewer"):
             self.assertIn(word, text)
 
+    def test_a_crossing_primitive_falls_back_to_its_points(self):
+        # the points are a square; the primitive's lines cross (a bow tie)
+        corners = [(0, 0), (10, 10), (10, 0), (0, 10)]
+        segs = [{"type": "line", "start": list(corners[i]), "end": list(corners[(i + 1) % 4])}
+                for i in range(4)]
+        loop = {"points2d": [[0, 0], [10, 0], [10, 10], [0, 10]],
+                "primitive": {"type": "polygon", "segments": segs, "name": "polygon"}}
+        kept, warnings = body.clean_loops(extrude(0, "Pad", "add", plane(), [loop], 1.0))
+        self.assertEqual(len(kept), 1)
+        self.assertIsNone(kept[0]["primitive"])
+        self.assertIn("self-intersecting; using its points", warnings[0])
+
 
 class TestPlate(ModelCase):
     def test_plate_pad_with_holes_and_pocket(self):
