@@ -146,7 +146,8 @@ def _axis_winding(tri: np.ndarray, grid: Grid, axis: int, box=None) -> np.ndarra
     if len(keep) == 0:
         return np.transpose(empty, order)
     t, cross, lo_a, lo_b, ca = tri[keep], cross[keep], lo_a[keep], lo_b[keep], ca[keep]
-    count = ca * cb[keep]
+    cb = cb[keep]
+    count = ca * cb
     size = na * nb * (nc + 1)
     acc = None
     # process in chunks so the hit arrays stay bounded in memory
@@ -162,10 +163,7 @@ def _axis_winding(tri: np.ndarray, grid: Grid, axis: int, box=None) -> np.ndarra
             tid = np.arange(start, stop)
             ia, ib = lo_a[tid], lo_b[tid]
         else:
-            tid = np.repeat(np.arange(start, stop), cnt)
-            local = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-            ia = lo_a[tid] + local % ca[tid]
-            ib = lo_b[tid] + local // ca[tid]
+            tid, ia, ib = _row_spans(t, start, stop, lo_a, ca, lo_b, cb, grid, a, b)
         xa = grid.lo[a] + (ia + ja) * grid.step[a]
         xb = grid.lo[b] + (ib + jb) * grid.step[b]
         tt = t[tid]
@@ -195,6 +193,48 @@ def _axis_winding(tri: np.ndarray, grid: Grid, axis: int, box=None) -> np.ndarra
     acc = acc.astype(np.int32).reshape(na, nb, nc + 1)
     w = np.cumsum(acc[:, :, :nc], axis=2, dtype=np.int32)
     return np.transpose(w, order)
+
+
+def _ranges_of(counts: np.ndarray) -> np.ndarray:
+    """``0..counts[k]-1`` for every k, concatenated."""
+    return np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)
+
+
+def _row_spans(t, start, stop, lo_a, ca, lo_b, cb, grid: Grid, a: int, b: int):
+    """Candidate columns ``(triangle, ia, ib)`` of triangles ``start:stop``: per grid row
+    ``ia`` only the ``ib`` where the row's line meets the triangle (one column wider each
+    side), not the triangle's whole bounding box.
+
+    A CAD export's long thin triangles lie across their boxes: on the tray (a 355 mm plate,
+    4,520 faces) the boxes held about 20 times the columns the triangles cover. The
+    barycentric test after this decides as before, so the winding numbers are the same.
+    """
+    tr = np.arange(start, stop)
+    rc = ca[tr]
+    rt = np.repeat(tr, rc)  # each row's triangle
+    ria = lo_a[rt] + _ranges_of(rc)
+    xa = grid.lo[a] + (ria + _JITTER[a]) * grid.step[a]
+    P = t[rt]
+    bl = np.full(len(rt), np.inf)
+    bh = np.full(len(rt), -np.inf)
+    for e0, e1 in ((0, 1), (1, 2), (2, 0)):
+        pa, qa, pb, qb = P[:, e0, a], P[:, e1, a], P[:, e0, b], P[:, e1, b]
+        da = qa - pa
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = (xa - pa) / da
+        ok = (da != 0) & (u >= 0.0) & (u <= 1.0)
+        bx = pb + np.where(ok, u, 0.0) * (qb - pb)
+        bl = np.where(ok, np.minimum(bl, bx), bl)
+        bh = np.where(ok, np.maximum(bh, bx), bh)
+    found = np.isfinite(bl) & np.isfinite(bh)
+    jb = _JITTER[b]
+    j0 = np.ceil((np.where(found, bl, 0.0) - grid.lo[b]) / grid.step[b] - jb).astype(np.int64) - 1
+    j1 = np.floor((np.where(found, bh, 0.0) - grid.lo[b]) / grid.step[b] - jb).astype(np.int64) + 1
+    first, last = lo_b[rt], lo_b[rt] + cb[rt] - 1
+    j0 = np.where(found, np.maximum(j0, first), first)  # no crossing found: the whole box row
+    j1 = np.where(found, np.minimum(j1, last), last)
+    n = np.maximum(j1 - j0 + 1, 0)
+    return np.repeat(rt, n), np.repeat(ria, n), np.repeat(j0, n) + _ranges_of(n)
 
 
 def winding_votes(vertices, faces, grid: Grid, box=None) -> np.ndarray:

@@ -146,3 +146,32 @@ def test_face_components_equal_the_incidence_product():
     got = compose.face_components(f, len(v))
     assert len(got) == len(want) == 3
     assert all(np.array_equal(g, w) for g, w in zip(got, want))
+
+
+def _box_spans(t, start, stop, lo_a, ca, lo_b, cb, grid, a, b):
+    """The previous candidates: every column of each triangle's bounding box."""
+    tr = np.arange(start, stop)
+    cnt = ca[tr] * cb[tr]
+    tid = np.repeat(tr, cnt)
+    local = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    return tid, lo_a[tid] + local % ca[tid], lo_b[tid] + local // ca[tid]
+
+
+@pytest.mark.parametrize("make", [
+    # a thin plate of long diagonal triangles (a CAD export's), a turned box, a noisy sphere
+    lambda: trimesh.creation.box((355.6, 355.6, 3.2)),
+    lambda: trimesh.creation.box((40, 20, 10), transform=trimesh.transformations.rotation_matrix(
+        0.4, [1, 2, 3])),
+    lambda: trimesh.creation.icosphere(3, radius=5.0),
+])
+def test_row_spans_give_the_same_winding_as_whole_boxes(make, monkeypatch):
+    m = make()
+    v, f = np.asarray(m.vertices, float), np.asarray(m.faces)
+    if len(f) > 100:
+        v = v + np.random.default_rng(0).normal(scale=0.05, size=v.shape)
+    grid = occupancy.make_grid(v.min(0), v.max(0), 300_000)
+    fast = occupancy.winding_votes(v, f, grid)
+    monkeypatch.setattr(occupancy, "_row_spans", _box_spans)
+    slow = occupancy.winding_votes(v, f, grid)
+    np.testing.assert_array_equal(fast, slow)
+    assert np.abs(fast).sum() > 0
