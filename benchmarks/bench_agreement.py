@@ -1,7 +1,8 @@
 """Benchmark of the agreement measure (issue 10: <= 1 s at 100k faces), never a timed unit test.
 
     .venv/bin/python benchmarks/bench_agreement.py [--sizes 20000,100000,400000] [--repeat 3]
-                                                  [--no-baseline] [--mesh PATH ...]
+                                                  [--baseline REV | --no-baseline]
+                                                  [--mesh PATH ...]
 
 ``occupancy.agreement(mesh, model)``: the volumetric IoU on a grid of about 1M cells, the
 distances both ways, the unexplained share and faces. Meshes: the rocker arm
@@ -12,11 +13,12 @@ normals by 0.2 % of its box diagonal at one end to 0.8 % at the other (so part o
 beyond the 0.5 % tolerance and the unexplained faces are not empty), with as many faces as the
 mesh: the worst case for the model's side.
 
-Per size, in the same run: the current ``agreement`` and the previous implementation
-(``baseline_agreement.agreement``, the code of commit b360641), the best of ``--repeat`` runs of
-each (CPU seconds of this process, BLAS on one thread), their ratio and the largest difference
-of the figures. A reference slice (one ``trimesh.intersections.mesh_plane`` of the mesh) is
-timed too, so runs on a loaded machine can be compared.
+Per size, in the same run: the current ``agreement`` and the previous implementation (the
+package as it was at ``--baseline``, commit b360641 by default, taken from git history with
+``git archive`` and imported beside the current one), the best of ``--repeat`` runs of each
+(CPU seconds of this process, BLAS on one thread), their ratio and the largest difference of
+the figures. A reference slice (one ``trimesh.intersections.mesh_plane`` of the mesh) is timed
+too, so runs on a loaded machine can be compared.
 """
 
 from __future__ import annotations
@@ -27,21 +29,74 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
+import atexit  # noqa: E402
+import contextlib  # noqa: E402
+import importlib  # noqa: E402
+import shutil  # noqa: E402
+import subprocess  # noqa: E402
 import sys  # noqa: E402
+import tarfile  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.dirname(HERE))
-sys.path.insert(0, HERE)
+REPO = os.path.dirname(HERE)
+sys.path.insert(0, REPO)
 
-import baseline_agreement  # noqa: E402
 import trimesh  # noqa: E402
 
 from freecad_pcs.engine import occupancy  # noqa: E402
 
 SHARED = os.path.join(os.path.dirname(os.path.dirname(HERE)), "shared", "data", "meshes")
+
+
+class OldPackage:
+    """``freecad_pcs`` as it was at git revision ``rev``, importable beside the current one.
+
+    The tree is extracted to a temporary folder and imported with the package's modules
+    swapped in ``sys.modules``; :meth:`active` swaps them in again around each call, so the
+    old functions' imports inside their bodies find the old modules too.
+    """
+
+    def __init__(self, rev: str):
+        self.tmp = tempfile.mkdtemp(prefix="pcs-baseline-")
+        atexit.register(shutil.rmtree, self.tmp, True)
+        data = subprocess.run(["git", "-C", REPO, "archive", rev, "freecad_pcs"],
+                              check=True, capture_output=True).stdout
+        tar = os.path.join(self.tmp, "tree.tar")
+        with open(tar, "wb") as fh:
+            fh.write(data)
+        with tarfile.open(tar) as tf:
+            tf.extractall(self.tmp)
+        self.modules: dict = {}
+        with self.active():
+            self.occupancy = importlib.import_module("freecad_pcs.engine.occupancy")
+            importlib.import_module("freecad_pcs.engine.meshprep")
+            importlib.import_module("freecad_pcs.engine.compose")
+
+    @contextlib.contextmanager
+    def active(self):
+        current = {k: v for k, v in sys.modules.items()
+                   if k == "freecad_pcs" or k.startswith("freecad_pcs.")}
+        for k in current:
+            del sys.modules[k]
+        sys.modules.update(self.modules)
+        sys.path.insert(0, self.tmp)
+        try:
+            yield
+        finally:
+            sys.path.remove(self.tmp)
+            self.modules = {k: v for k, v in sys.modules.items()
+                            if k == "freecad_pcs" or k.startswith("freecad_pcs.")}
+            for k in self.modules:
+                del sys.modules[k]
+            sys.modules.update(current)
+
+    def agreement(self, *args):
+        with self.active():
+            return self.occupancy.agreement(*args)
 
 
 def grow(mesh: trimesh.Trimesh, n_faces: int, seed: int = 0) -> trimesh.Trimesh:
@@ -98,10 +153,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", default="20000,100000,400000")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--baseline", default="b360641",
+                    help="git revision of the previous implementation (b360641)")
     ap.add_argument("--no-baseline", action="store_true")
     ap.add_argument("--mesh", nargs="*", default=[],
                     help="further meshes, each against its offset copy")
     args = ap.parse_args(argv)
+    old = None if args.no_baseline else OldPackage(args.baseline)
     rocker = trimesh.load(os.path.join(SHARED, "rocker-arm.obj"), force="mesh")
     cases = [(f"rocker-arm grown to {int(n) // 1000}k", grow(rocker, int(n)))
              for n in args.sizes.split(",")]
@@ -116,10 +174,10 @@ def main(argv=None) -> int:
         t_slice, _ = cpu(lambda: trimesh.intersections.mesh_plane(mesh, [0.3, 0.5, 0.81],
                                                                   origin), args.repeat)
         t_new, r = cpu(lambda: occupancy.agreement(v, f, mv, mf), args.repeat)
-        if args.no_baseline:
+        if old is None:
             t_old, diff = float("nan"), float("nan")
         else:
-            t_old, s = cpu(lambda: baseline_agreement.agreement(v, f, mv, mf), args.repeat)
+            t_old, s = cpu(lambda: old.agreement(v, f, mv, mf), args.repeat)
             diff = difference(r, s)
         print(f"| {name} | {len(f)} | {1000 * t_slice:.1f} | {t_new:.3f} | {t_new / t_slice:.0f} | "
               f"{t_old:.3f} | {t_old / t_new:.2f}x | {diff:.1e} | {r['iou']:.4f} | "

@@ -117,6 +117,7 @@ def _dispatch(job: dict) -> int:
     if "FreeCAD" in sys.modules:
         outcome = run_job_here(job)
     else:
+        _exit_cleanly_on_sigterm()
         tmp = tempfile.mkdtemp(prefix="pcs-engine-")
         pre = _prestart() if job["task"] in ("reconstruct", "demo") else None
         try:
@@ -137,6 +138,16 @@ def _dispatch(job: dict) -> int:
         sys.stderr.write(f"freecad-pcs: warning: {warning}\n")
     print(summary_line(rep, time.perf_counter() - began))
     return code
+
+
+def _exit_cleanly_on_sigterm() -> None:
+    """SIGTERM (``timeout``, a job scheduler) becomes SystemExit, so the ``finally`` blocks end
+    the freecadcmd children and remove their temporary folders (left behind before)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
 
 
 def summary_line(rep: dict, seconds: float) -> str:

@@ -252,13 +252,18 @@ def add_loops(sk, loops: list, constrain: bool = True, complete: bool = True) ->
                 return drawn
     FreeCAD.Console.PrintLog(f"{sk.Label}: the loops did not solve together; "
                              "drawing them one at a time\n")
+    _truncate(sk, n_geo, n_con)
+    circles = []
+    return [add_loop(sk, lp, constrain, complete, circles) for lp in loops]
+
+
+def _truncate(sk, n_geo: int, n_con: int) -> None:
+    """Delete the constraints from ``n_con`` on and the geometry from ``n_geo`` on; solve."""
     for k in reversed(range(n_con, len(sk.Constraints))):
         sk.delConstraint(k)
     for k in reversed(range(n_geo, len(sk.Geometry))):
         sk.delGeometry(k)
     sk.solve()
-    circles = []
-    return [add_loop(sk, lp, constrain, complete, circles) for lp in loops]
 
 
 #: Sketches whose loops are being carried over without a solve each (:func:`add_loops`):
@@ -787,25 +792,18 @@ def _draw(sk, plan: _Plan, size: float, constrain: bool, complete: bool = False)
     before = _endpoints(sk)
     if entries:
         sk.addConstraint([Sketcher.Constraint(e[1], *e[2:]) for e in entries])
+        for k, e in enumerate(entries):
+            if e[0]:
+                sk.renameConstraint(n_con + k, _unique_name(sk, e[0]))
     deferred = _DEFERRED.get(id(sk))
     if deferred is not None:  # checked by add_loops with one solve of the whole sketch
         deferred.append((rows, len(before), SOLVER_TOLERANCE * size))
-        for k, e in enumerate(entries):
-            if e[0]:
-                sk.renameConstraint(n_con + k, _unique_name(sk, e[0]))
         return drawn
     if sk.solve() == 0 and _shift(sk, before) <= SOLVER_TOLERANCE * size:
-        for k, e in enumerate(entries):
-            if e[0]:
-                sk.renameConstraint(n_con + k, _unique_name(sk, e[0]))
         return drawn
     FreeCAD.Console.PrintLog(f"{sk.Label}: a loop's constraints did not carry over; "
                              "constraining it in place\n")
-    for k in reversed(range(n_con, len(sk.Constraints))):
-        sk.delConstraint(k)
-    for k in reversed(range(n_geo, len(sk.Geometry))):
-        sk.delGeometry(k)
-    sk.solve()
+    _truncate(sk, n_geo, n_con)
     plan.equal_to = equal_to
     return _draw_here(sk, plan, size, constrain, complete)
 
