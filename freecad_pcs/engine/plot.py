@@ -63,21 +63,32 @@ def _set_view(ax, centre, half: float, elev: float, azim: float, zoom: float) ->
     ax.set_axis_off()
 
 
-def _split_big_triangles(v, f, max_edge: float, max_faces: int = 12000):
+def _split_big_triangles(v, f, max_edge: float, max_faces: int = 30000):
     """Triangles cut in four until their edges are shorter than ``max_edge`` (matplotlib's
-    painter's sort draws a CAD tessellation's long triangles in the wrong order)."""
+    painter's sort draws a CAD tessellation's long triangles in the wrong order), the longest
+    first while the ``max_faces`` budget lasts (a tessellation already near it, such as the
+    tray's 12k faces, used to get none cut: its plate's far side showed through)."""
     tri = np.asarray(v, dtype=float)[np.asarray(f, dtype=np.int64)]
-    while len(tri) and len(tri) * 4 <= max_faces:
+    while len(tri):
         edge = np.linalg.norm(tri - np.roll(tri, -1, axis=1), axis=2).max(axis=1)
-        big = edge > max_edge
-        if not big.any():
+        allow = (max_faces - len(tri)) // 3
+        big = np.flatnonzero(edge > max_edge)
+        if not len(big) or allow <= 0:
             break
+        big = big[np.argsort(-edge[big])[:allow]]
+        mask = np.zeros(len(tri), dtype=bool)
+        mask[big] = True
+        big = mask
         t = tri[big]
         m01, m12, m20 = (t[:, 0] + t[:, 1]) / 2, (t[:, 1] + t[:, 2]) / 2, (t[:, 2] + t[:, 0]) / 2
         new = np.concatenate([np.stack([t[:, 0], m01, m20], 1), np.stack([m01, t[:, 1], m12], 1),
                               np.stack([m20, m12, t[:, 2]], 1), np.stack([m01, m12, m20], 1)])
         tri = np.concatenate([tri[~big], new])
     return tri.reshape(-1, 3), np.arange(3 * len(tri)).reshape(-1, 3)
+
+
+#: Most faces drawn per surface in :func:`plot_comparison` (beyond, every k-th face).
+COMPARISON_MAX_FACES = 60000
 
 
 def plot_comparison(mesh_v, mesh_f, model_v, model_f, path, unexplained_faces=(), title="",
@@ -97,8 +108,12 @@ def plot_comparison(mesh_v, mesh_f, model_v, model_f, path, unexplained_faces=()
         face_rgb[bad] = (0.9, 0.15, 0.1)
     fig = plt.figure(figsize=(5.2 * len(views), 10.0), dpi=dpi)
     model_v, model_f = _split_big_triangles(model_v, model_f, 0.04 * 2 * half)
-    rows = ((mv, mesh_f, dict(face_rgb=face_rgb, alpha=1.0), "mesh (red: not explained)"),
-            (model_v, model_f, dict(rgb=(0.45, 0.65, 1.0), alpha=1.0), "model"))
+    # every face drawn (up to COMPARISON_MAX_FACES): an opaque surface with every k-th face
+    # dropped shows its far side through the gaps, which reads as holes in the part
+    cap = COMPARISON_MAX_FACES
+    rows = ((mv, mesh_f, dict(face_rgb=face_rgb, alpha=1.0, max_faces=cap),
+             "mesh (red: not explained)"),
+            (model_v, model_f, dict(rgb=(0.45, 0.65, 1.0), alpha=1.0, max_faces=cap), "model"))
     for r, (v, f, style, label) in enumerate(rows):
         for k, (elev, azim) in enumerate(views):
             ax = fig.add_subplot(2, len(views), r * len(views) + k + 1, projection="3d")

@@ -353,3 +353,22 @@ def test_loop_checks_in_the_engine():
     r = 20 + 3 * np.sin(9 * t)
     blob = np.column_stack([r * np.cos(t), r * np.sin(t)])
     assert not slices.self_intersects(compose.simplify_loop(blob, 0.05))
+
+
+def test_comparison_picture_splits_the_longest_triangles_within_its_budget(tmp_path):
+    from freecad_pcs.engine import plot
+
+    # 13,000 triangles: 12,000 small, 1,000 long slivers across the part
+    rng = np.random.default_rng(0)
+    small = rng.uniform(0, 1, size=(12_000, 1, 3)) + rng.uniform(0, 0.01, size=(12_000, 3, 3))
+    long_ = np.zeros((1000, 3, 3))
+    long_[:, 1, 0] = 100.0
+    long_[:, 2, 1] = rng.uniform(0.1, 1.0, 1000)
+    tri = np.concatenate([small, long_])
+    v, f = tri.reshape(-1, 3), np.arange(3 * len(tri)).reshape(-1, 3)
+    sv, sf = plot._split_big_triangles(v, f, max_edge=10.0)
+    assert len(tri) < len(sf) <= 30_000  # split although 4x the count is over the budget
+    edges = np.linalg.norm(sv[sf] - np.roll(sv[sf], -1, axis=1), axis=2).max(axis=1)
+    assert edges.max() < 100.0  # every long sliver was cut at least once
+    path = plot.plot_comparison(v, f, sv, sf, str(tmp_path / "c.png"))
+    assert (tmp_path / "c.png").stat().st_size > 10_000 and path
