@@ -48,8 +48,8 @@ from scipy import sparse
 from scipy.sparse import csgraph
 
 from freecad_pcs.engine import occupancy
-from freecad_pcs.engine.slices import (MeshSlicer, Raster, frame_of, loop_area, self_intersects,
-                                       to_2d)
+from freecad_pcs.engine.slices import (MeshSlicer, Raster, contour_loops, frame_of, loop_area,
+                                       self_intersects, to_2d)
 
 log = logging.getLogger(__name__)
 
@@ -343,6 +343,14 @@ def simplify_loop(p, tol: float) -> np.ndarray:
     return out if len(out) >= 3 else p
 
 
+#: Meridian half-planes a revolution candidate tries (every 360 / MERIDIANS degrees).
+MERIDIANS = 6
+#: Mean offset of the section circles' centres from the axis, in radii, from which they
+#: orbit it (a thread: the counter's screws 0.16, a CAD shaft's 1e-4) and the majority
+#: profile is offered beside the meridian's.
+ORBIT = 0.03
+
+
 class _Direction:
     """Slices and layers of one body along one direction."""
 
@@ -574,9 +582,20 @@ class _Direction:
                                  opens_top=first.opens_top, face_t=first.face_t))
         return out
 
-    def revolve_candidate(self, params: ComposeParams) -> Candidate | None:
-        """A revolution about an axis along this direction, if the loops are concentric circles."""
-        total, circ, centres = 0.0, 0.0, []
+    def revolve_candidates(self, params: ComposeParams) -> list[Candidate]:
+        """Revolutions about an axis along this direction, if the loops are concentric circles:
+        the largest of seven meridians' profiles, and, where the sections' circles orbit the
+        axis (a thread), the majority profile (:meth:`_majority_revolve`).
+
+        The axis goes through the centre of the best-fitting circles (each layer loop's circle
+        fit weighted by its perimeter times thickness over its relative residual). A loop counts
+        as concentric when its centre is within ``max(1 % of the body, 25 % of its radius)``
+        of that axis: a thread's sections are circles (residual < 1 %) whose centres orbit the
+        axis by part of the thread depth (a 1/4-20 screw's: 0.43 mm at radius 2.76), which a
+        mean over them with a 1 %-of-the-body tolerance refused. At least half of the loops
+        (same weights, without the fit factor) must be concentric circles.
+        """
+        total = 0.0
         items = []
         for t0, t1, loops, depth, ras in self.layers:
             for q in loops:
@@ -584,46 +603,139 @@ class _Direction:
                 total += per * (t1 - t0)
                 items.append((per * (t1 - t0), q))
         items.sort(key=lambda it: -it[0])
+        fits = []
         for weight, q in items[:60]:
-            per = weight
             if len(q) < 8:
                 continue
-            if True:
-                c, r, rms = _kasa(q)
-                if np.isfinite(rms) and rms <= params.circle_tol * r:
-                    circ += per
-                    centres.append((c, per))
-        if total <= 0 or circ < 0.5 * total or not centres:
-            return None
-        cs = np.array([c for c, _ in centres])
-        ws = np.array([w for _, w in centres])
-        c = np.average(cs, axis=0, weights=ws)
+            c, r, rms = _kasa(q)
+            if np.isfinite(rms) and rms <= params.circle_tol * r:
+                fits.append((c, r, weight, rms / r))
+        if total <= 0 or not fits:
+            return []
+        cs = np.array([c for c, _, _, _ in fits])
+        rs = np.array([r for _, r, _, _ in fits])
+        ws = np.array([w for _, _, w, _ in fits])
+        sharp = ws / (np.array([e for _, _, _, e in fits]) + 1e-3)
+        c = np.average(cs, axis=0, weights=sharp)
         size = self.size
-        if np.average(np.linalg.norm(cs - c, axis=1), weights=ws) > 0.01 * size:
-            return None
+        near = np.linalg.norm(cs - c, axis=1) <= np.maximum(0.01 * size, 0.25 * rs)
+        if ws[near].sum() < 0.5 * total:
+            return []
         axis_point = c[0] * self.e1 + c[1] * self.e2
-        # meridian: the plane through the axis spanned by e1 and d (normal e2)
-        loops, _ = self.body.slicer.loops(axis_point, self.e2)
-        half = []
-        for q in loops:
-            q2 = np.stack([(q - axis_point) @ self.e1, q @ self.d], axis=1)
-            h = _clip_half_plane(q2)
-            if h is not None and abs(loop_area(h)) > 0:
-                half.append(h)
-        if not half:
-            return None
-        rz = np.vstack(half)
-        lo = np.array([0.0, self.tmin])
-        hi = np.array([rz[:, 0].max(), self.tmax])
-        pad = 0.02 * (hi - lo).max()
-        ras = Raster.frame(lo - pad, hi + pad, params.raster_cells).filled(half)
         pts = self.body.points
         rel = pts - axis_point
         z = rel @ self.d
         r = np.linalg.norm(rel - z[:, None] * self.d, axis=1)
-        idx = np.flatnonzero(ras.contains(np.stack([r, z], axis=1)))
+        rz_pts = np.stack([r, z], axis=1)
+        # meridians: half-planes about the axis every 60 degrees and the one through the
+        # vertex farthest from it; the profile of largest area wins. On a CAD tessellation
+        # the vertices lie on the part and its chords inside, so the meridian through them is
+        # the designed profile (a 10-sided 6 mm shaft: r = 6.000 there, 5.96 at 60 degrees),
+        # and a meridian through a bolt hole or a slot loses area. (The grid's agreement
+        # prefers the facets' mid-angle instead, for the faceted mesh it measures.)
+        far = self.body.v[np.argmax(np.linalg.norm(
+            (self.body.v - axis_point) - np.outer((self.body.v - axis_point) @ self.d, self.d),
+            axis=1))] - axis_point
+        thetas = [np.pi * k / (MERIDIANS // 2) for k in range(MERIDIANS // 2)]
+        thetas.append(float(np.arctan2(far @ self.e2, far @ self.e1)))
+        best = None
+        for th in thetas:
+            e1 = np.cos(th) * self.e1 + np.sin(th) * self.e2
+            e2 = -np.sin(th) * self.e1 + np.cos(th) * self.e2
+            loops, _ = self.body.slicer.loops(axis_point, e2)
+            for side in (1.0, -1.0):
+                half = []
+                for q in loops:
+                    q2 = np.stack([side * ((q - axis_point) @ e1), q @ self.d], axis=1)
+                    h = _clip_half_plane(q2)
+                    if h is not None and abs(loop_area(h)) > 0:
+                        half.append(h if side > 0 else h[::-1])
+                if not half:
+                    continue
+                rz = np.vstack(half)
+                lo = np.array([0.0, self.tmin])
+                hi = np.array([rz[:, 0].max(), self.tmax])
+                pad = 0.02 * (hi - lo).max()
+                ras = Raster.frame(lo - pad, hi + pad, params.raster_cells).filled(half)
+                area = ras.area
+                if best is None or area > best[0] * (1 + 1e-6):
+                    best = (area, half, ras)
+        if best is None:
+            return []
+        _, half, ras = best
+        idx = np.flatnonzero(ras.contains(rz_pts))
         cand = Candidate("revolve", "add", "revolution", self.index, self.tmin, self.tmax, half,
                          ras, idx, f"concentric circles about an axis from {self.evidence}")
+        cand.axis_point = axis_point
+        out = [cand]
+        # sections that are circles orbiting the axis (a thread): the majority profile too
+        orbit = float(np.average(np.linalg.norm(cs[near] - c, axis=1) / rs[near],
+                                 weights=ws[near]))
+        if orbit >= ORBIT:
+            major = self._majority_revolve(axis_point, r, z, half, params)
+            if major is not None and \
+                    self._wrong_cells(major, cand) < 0.85 * self._wrong_cells(cand, major):
+                out.append(major)
+        return out
+
+    def _wrong_cells(self, cand, other) -> int:
+        """Grid cells ``cand`` gets wrong among those either candidate holds."""
+        occ = self.body.occ
+        both = np.union1d(cand.idx, other.idx)
+        mine = np.isin(both, cand.idx, assume_unique=True)
+        return int(np.count_nonzero(mine != occ[both]))
+
+    def _majority_revolve(self, axis_point, r, z, half, params) -> Candidate | None:
+        """The revolution whose profile holds the (radius, height) cells that are inside the
+        mesh over at least half of the turn (None when that is the meridian's profile). The
+        caller offers it only for sections that orbit the axis and where it gets clearly fewer
+        grid cells wrong than the meridian's (by 15 %): on a turned part the meridian is exact
+        and its sketch is lines and arcs, while this one is a grid-cell contour, simplified,
+        and agrees better with a coarse tessellation's facets than with the part.
+
+        One meridian is the profile of a turned part, but not of a thread or a knurl (its
+        teeth are rings in the revolved solid, half of them where the mesh has none: a screw
+        agreed at 0.79) nor of a noisy scan. Counting every grid cell by its radius and height
+        gives the solid of revolution that agrees best with the mesh, a designer's plain
+        shank for a threaded one. Cells of about the grid's size, so that each ring holds
+        grid points (the ones at the axis hold a few).
+        """
+        occ = self.body.occ
+        h = float(np.min(self.body.grid.step))
+        pad = 2 * h
+        lo = np.array([0.0, self.tmin - pad])  # the axis on a cell side: profile at r = 0
+        hi = np.array([float(r[occ].max()) + pad if occ.any() else pad, self.tmax + pad])
+        frame = Raster.frame(lo, hi, max(8, int(np.ceil((hi - lo).max() / h))))
+        nu, nv = frame.mask.shape
+        i = np.floor((r - lo[0]) / frame.step[0]).astype(np.int64)
+        j = np.floor((z - lo[1]) / frame.step[1]).astype(np.int64)
+        ok = (i >= 0) & (i < nu) & (j >= 0) & (j < nv)
+        flat = i[ok] * nv + j[ok]
+        cnt = np.bincount(flat, minlength=nu * nv).reshape(nu, nv)
+        ins = np.bincount(flat, weights=occ[ok], minlength=nu * nv).reshape(nu, nv)
+        meridian = frame.filled(half).mask
+        mask = np.where(cnt > 0, 2 * ins >= cnt, meridian)
+        if np.array_equal(mask, meridian):
+            return None
+        # the share's 1/2 level, between cell centres; a mirrored column at r < 0 so the
+        # profile runs along the axis, then cut there
+        share = np.where(cnt > 0, ins / np.maximum(cnt, 1), meridian.astype(np.float64))
+        field = np.vstack([share[:1], share])
+        loops = []
+        for q in contour_loops(field, frame.lo + np.array([-0.5, 0.5]) * frame.step,
+                               frame.step):
+            q = _clip_half_plane(q)
+            if q is not None and len(q) >= 3:
+                q = simplify_loop(q, 0.5 * float(frame.step.max()))
+                if len(q) >= 3 and abs(loop_area(q)) > 0:
+                    loops.append(q)
+        if not loops:
+            return None
+        ras = frame.filled(loops)
+        idx = np.flatnonzero(ras.contains(np.stack([r, z], axis=1)))
+        cand = Candidate("revolve", "add", "revolution", self.index, self.tmin, self.tmax,
+                         loops, ras, idx, f"cells inside over half a turn about an axis from "
+                         f"{self.evidence}")
         cand.axis_point = axis_point
         return cand
 
@@ -850,9 +962,7 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
                 D = _Direction(k, dd["d"], body, params, dd["source"])
                 D.build_layers()
                 own = D.candidates()
-                rev = D.revolve_candidate(params)
-                if rev is not None:
-                    own.append(rev)
+                own += D.revolve_candidates(params)
                 if cache is not None:
                     cache[dir_key] = (D, own)
             dir_objs.append(D)

@@ -25,16 +25,28 @@ def hex_to_rgb(h: str) -> tuple:
     return tuple(int(h[k:k + 2], 16) / 255.0 for k in (0, 2, 4))
 
 
+def largest_faces(vertices, faces, max_faces: int) -> np.ndarray:
+    """Indices (increasing) of the ``max_faces`` largest faces, or of all when they fit.
+
+    Over a picture's budget the smallest faces go: a dropped sliver is below a pixel, a dropped
+    large triangle is a hole the far side shows through (counter.unitsmm's disc, a few long
+    triangles beside 75k tiny ones on its screws' threads, looked full of holes when every
+    second face was dropped)."""
+    f = np.asarray(faces)
+    if len(f) <= max_faces:
+        return np.arange(len(f))
+    t = np.asarray(vertices, dtype=float)[f]
+    area = np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+    return np.sort(np.argsort(-area, kind="stable")[:max_faces])
+
+
 def _mesh_collection(vertices, faces, max_faces=12000, light=(0.3, -0.5, 0.8), alpha=0.35,
                      rgb=None, face_rgb=None):
     """A shaded Poly3DCollection; ``rgb`` tints every face, ``face_rgb`` (m, 3) each face."""
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     f = np.asarray(faces)
-    keep = np.arange(len(f))
-    if len(f) > max_faces:
-        step = int(np.ceil(len(f) / max_faces))
-        keep = keep[::step]
+    keep = largest_faces(vertices, f, max_faces)
     f = f[keep]
     tri = np.asarray(vertices)[f]
     nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])

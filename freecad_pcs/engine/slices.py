@@ -294,6 +294,92 @@ class Raster:
         return 1.0 if union == 0 else np.count_nonzero(a & b) / union
 
 
+def _square_table() -> list[list[tuple[int, int]]]:
+    """Per marching-squares case (corners a, b, c, d counter-clockwise as bits 1, 2, 4, 8): the
+    (from edge, to edge) segments, edges 0-3 = ab, bc, cd, da. Each segment runs from an edge
+    the square's boundary leaves the inside through to the next edge it enters it through, so
+    the inside is on its left and a saddle joins its two inside corners."""
+    table = []
+    for code in range(16):
+        ins = [(code >> k) & 1 for k in range(4)]
+        leave = [k for k in range(4) if ins[k] and not ins[(k + 1) % 4]]
+        enter = [k for k in range(4) if not ins[k] and ins[(k + 1) % 4]]
+        segs = []
+        for e in leave:
+            nxt = min(enter, key=lambda x: (x - e) % 4)
+            segs.append((e, nxt))
+        table.append(segs)
+    return table
+
+
+_SQUARES = _square_table()
+
+
+def contour_loops(field: np.ndarray, lo, step, level: float = 0.5) -> list[np.ndarray]:
+    """Closed loops where the sampled ``field`` crosses ``level`` (marching squares), the
+    region ``field >= level`` on their left: outlines counter-clockwise, holes clockwise.
+
+    ``field[i, j]`` is the value at ``lo + (i, j) * step``; outside the array it counts as
+    below the level, so every loop closes. Crossings are placed by linear interpolation along
+    the sample lattice, a fraction of a cell, where the outline of the thresholded cells would
+    be a staircase.
+    """
+    F = np.pad(np.asarray(field, dtype=np.float64), 1, constant_values=-np.inf)
+    nu, nv = F.shape
+    b = F >= level
+    a_, b_, c_, d_ = b[:-1, :-1], b[1:, :-1], b[1:, 1:], b[:-1, 1:]
+    code = a_ * 1 + b_ * 2 + c_ * 4 + d_ * 8
+    si, sj = np.nonzero((code > 0) & (code < 15))
+    if not len(si):
+        return []
+    n_h = nu * nv
+
+    def edge_id(i, j, e):
+        # 0: (i, j)-(i+1, j); 1: (i+1, j)-(i+1, j+1); 2: (i, j+1)-(i+1, j+1); 3: (i, j)-(i, j+1)
+        return np.select([e == 0, e == 1, e == 2],
+                         [i * nv + j, n_h + (i + 1) * nv + j, i * nv + j + 1],
+                         n_h + i * nv + j)
+
+    starts, ends = [], []
+    cs = code[si, sj]
+    for k in range(2):
+        rows = np.array([t[k] if len(t) > k else (-1, -1) for t in _SQUARES])
+        e0, e1 = rows[cs, 0], rows[cs, 1]
+        ok = e0 >= 0
+        starts.append(edge_id(si[ok], sj[ok], e0[ok]))
+        ends.append(edge_id(si[ok], sj[ok], e1[ok]))
+    st = np.concatenate(starts)
+    en = np.concatenate(ends)
+    order = np.argsort(st, kind="stable")
+    nxt = order[np.searchsorted(st[order], en)]
+    # crossing points of the edges used
+    horiz = st < n_h
+    idx = np.where(horiz, st, st - n_h)
+    i, j = idx // nv, idx % nv
+    fa = F[i, j]
+    fb = np.where(horiz, F[np.minimum(i + 1, nu - 1), j], F[i, np.minimum(j + 1, nv - 1)])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.where(np.isfinite(fa) & np.isfinite(fb), (level - fa) / (fb - fa), 0.5)
+    t = np.clip(np.nan_to_num(t, nan=0.5), 0.0, 1.0)
+    u = (i - 1) + np.where(horiz, t, 0.0)
+    w = (j - 1) + np.where(horiz, 0.0, t)
+    xy = np.asarray(lo, dtype=np.float64) + np.stack([u, w], axis=1) * np.asarray(step)
+    seen = np.zeros(len(st), dtype=bool)
+    loops = []
+    for e0 in range(len(st)):
+        if seen[e0]:
+            continue
+        chain = []
+        e = e0
+        while not seen[e]:
+            seen[e] = True
+            chain.append(e)
+            e = nxt[e]
+        if len(chain) >= 3:
+            loops.append(xy[chain])
+    return loops
+
+
 # -- loop checks (also used by the FreeCAD builder, cad/body.py) ---------------------------
 
 

@@ -372,3 +372,93 @@ def test_comparison_picture_splits_the_longest_triangles_within_its_budget(tmp_p
     assert edges.max() < 100.0  # every long sliver was cut at least once
     path = plot.plot_comparison(v, f, sv, sf, str(tmp_path / "c.png"))
     assert (tmp_path / "c.png").stat().st_size > 10_000 and path
+
+
+def test_a_picture_over_its_face_budget_keeps_the_largest_faces():
+    from freecad_pcs.engine import plot
+
+    # 100 large triangles among 5,000 slivers: with room for 1,000 faces every large one stays
+    rng = np.random.default_rng(1)
+    tiny = rng.uniform(0, 1, size=(5000, 1, 3)) + rng.uniform(0, 1e-3, size=(5000, 3, 3))
+    big = rng.uniform(0, 1, size=(100, 1, 3)) + rng.uniform(0, 1.0, size=(100, 3, 3))
+    tri = np.concatenate([tiny[:2500], big, tiny[2500:]])
+    v, f = tri.reshape(-1, 3), np.arange(3 * len(tri)).reshape(-1, 3)
+    keep = plot.largest_faces(v, f, 1000)
+    assert len(keep) == 1000 and np.all(np.diff(keep) > 0)
+    assert set(range(2500, 2600)) <= set(keep.tolist())
+    assert_allclose(plot.largest_faces(v, f, 10**6), np.arange(len(f)))
+
+
+def test_contour_loops_of_a_sampled_ring():
+    # a ring (radii 4 and 10) sampled every 0.5 as the share of each cell inside it
+    x = np.arange(-15, 15.01, 0.5)
+    X, Y = np.meshgrid(x, x, indexing="ij")
+    R = np.hypot(X, Y)
+    share = np.clip(10 - R + 0.5, 0, 1) * np.clip(R - 4 + 0.5, 0, 1)
+    loops = slices.contour_loops(share, [-15, -15], [0.5, 0.5])
+    areas = sorted(slices.loop_area(q) for q in loops)
+    # the outline counter-clockwise, the hole clockwise, both within a fraction of a cell
+    assert len(loops) == 2 and areas[0] < 0 < areas[1]
+    assert_allclose(areas, [-np.pi * 16, np.pi * 100], rtol=0.01)
+    for q, r in zip(sorted(loops, key=slices.loop_area), (4.0, 10.0)):
+        assert_allclose(np.hypot(q[:, 0], q[:, 1]), r, atol=0.01)
+    # a saddle (two inside samples touching at a corner) is one region, not two
+    two = np.zeros((4, 4))
+    two[1, 1] = two[2, 2] = 1.0
+    assert len(slices.contour_loops(two, [0, 0], [1, 1])) == 1
+    assert slices.contour_loops(np.zeros((3, 3)), [0, 0], [1, 1]) == []
+    # the region reaches the array's edge: the loop closes along it
+    edge = slices.contour_loops(np.ones((3, 2)), [0, 0], [1, 1])
+    assert len(edge) == 1 and slices.loop_area(edge[0]) > 0
+
+
+def screw_part():
+    """A crude single-start thread (a circle 0.6 off the axis, twisted ten turns over 20 mm)
+    under a round head: every section is a circle, none about the axis."""
+    circle = mf.CrossSection.circle(3.0, 48).translate([0.6, 0.0])
+    shank = mf.Manifold.extrude(circle, 20.0, 320, 360.0 * 10)
+    head = mf.Manifold.cylinder(3.0, 5.0, 5.0, 48).translate([0, 0, 20.0])
+    return arrays(shank + head)
+
+
+def test_a_thread_is_revolved_by_its_majority_profile():
+    v, f = compose.prepare_for_compose(*screw_part())
+    p = compose.ComposeParams()
+    body = compose._Body(v, f, compose.group_bodies(v, f, compose.face_components(f, len(v)),
+                                                    p.min_body_share)[0], p)
+    D = compose._Direction(0, np.array([0, 0, 1.0]), body, p, "z")
+    D.build_layers()
+    cands = D.revolve_candidates(p)
+    assert [c.source.split(" about")[0] for c in cands] == [
+        "concentric circles", "cells inside over half a turn"]
+
+    def iou(c):
+        st = np.zeros(len(body.occ), dtype=bool)
+        st[c.idx] = True
+        return occupancy.iou(st, body.occ)
+
+    meridian, majority = (iou(c) for c in cands)
+    assert majority > meridian + 0.02 and majority > 0.8
+    # its profile is a plain shank under the head, at about the radius the thread fills half
+    # of the turn at (sqrt(3^2 - 0.6^2) = 2.94), from the axis (r = 0) out
+    pts = np.vstack(cands[1].loops2d)
+    assert pts[:, 0].min() == 0.0
+    shank = pts[(pts[:, 1] > 2) & (pts[:, 1] < 18), 0]
+    assert_allclose(np.median(shank[shank > 0]), 2.94, atol=0.25)
+    # and the composition starts with it
+    m = composed(*screw_part())
+    first = m["bodies"][0]["features"][0]
+    assert first["type"] == "revolve" and "half a turn" in first["source"]
+    assert m["iou"] > 0.85
+
+
+def test_a_turned_part_keeps_its_meridian_profile():
+    # the cup's meridian is its profile: no second (majority) revolution is offered
+    v, f = compose.prepare_for_compose(*cup_part())
+    p = compose.ComposeParams()
+    body = compose._Body(v, f, compose.group_bodies(v, f, compose.face_components(f, len(v)),
+                                                    p.min_body_share)[0], p)
+    D = compose._Direction(0, np.array([0, 0, 1.0]), body, p, "z")
+    D.build_layers()
+    assert [c.source.split(" about")[0] for c in D.revolve_candidates(p)] == [
+        "concentric circles"]
