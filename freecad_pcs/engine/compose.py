@@ -1052,7 +1052,7 @@ def _axis_aligned(v) -> bool:
     return bool(np.any(np.abs(np.abs(np.asarray(v, dtype=float)) - 1.0) < 1e-12))
 
 
-def snap_features(feats: list[dict], size: float, rel_tol: float = 2e-5) -> dict:
+def snap_features(feats: list[dict], size: float, rel_tol: float = 2e-5, _sn=None) -> dict:
     """Snap the features' values to round numbers within their uncertainty (in place).
 
     Lengths and sketch-plane offsets always; positions (circle centres, the corners of
@@ -1062,12 +1062,19 @@ def snap_features(feats: list[dict], size: float, rel_tol: float = 2e-5) -> dict
     scan). Not more: on a CAD tessellation the fit error is the chords' sag, while the
     vertices lie on the circle (a 0.1 inch rod, r = 2.54 mm in 38 chords, has an RMS of 0.005;
     twice that snapped it to 2.55).
-    Returns the :class:`~freecad_pcs.engine.snap.Snapper` summary.
+    The unit system (metric or inch) is chosen from all the values first: a pass over a copy
+    with a :class:`~freecad_pcs.engine.snap.Recorder` (``_sn``) collects them, extrude lengths
+    included as evidence. Returns the :class:`~freecad_pcs.engine.snap.Snapper` summary.
     """
-    from freecad_pcs.engine.snap import Snapper, unify
+    from freecad_pcs.engine.snap import Recorder, Snapper, unify
 
     base_tol = rel_tol * size
-    sn = Snapper(size, base_tol)
+    if _sn is None:
+        rec = Recorder(base_tol)
+        snap_features(copy.deepcopy(feats), size, rel_tol, rec)
+        sn = Snapper(size, base_tol, rec.values, rec.tols)
+    else:
+        sn = _sn
     circles = [lp["primitive"] for ft in feats for lp in ft["loops"]
                if (lp.get("primitive") or {}).get("type") == "circle"]
     if circles:
@@ -1087,6 +1094,8 @@ def snap_features(feats: list[dict], size: float, rel_tol: float = 2e-5) -> dict
             t0 = float(o @ n)
             t1 = t0 + float(ft["length"])
             if aligned:
+                # the length is what was typed; both ends snap, so it carries their two errors
+                sn.note(t1 - t0, 2 * base_tol)
                 t0, t1 = sn(t0), sn(t1)
                 ft["plane"]["origin"] = (t0 * n).tolist()
                 ft["length"] = float(t1 - t0)
@@ -1119,7 +1128,7 @@ def snap_features(feats: list[dict], size: float, rel_tol: float = 2e-5) -> dict
                             (float(ext[0]), float(ext[1])) if w_first
                             else (float(ext[1]), float(ext[0])))
                     prim["center2d"] = (0.5 * (pts.min(axis=0) + pts.max(axis=0))).tolist()
-    return sn.summary()
+    return sn.summary() if _sn is None else {}
 
 
 def _shape_word(loops, role: str = "cut") -> str:

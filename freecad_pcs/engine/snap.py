@@ -8,6 +8,15 @@ in metres snaps to 0.1 mm exactly as the same part in mm does), tried coarsest f
 farther than its uncertainty from every candidate is kept as measured: snapping never moves
 geometry by more than the data can tell.
 
+Many parts are designed in inches and exported in mm (a 1/4-20 screw: 6.35 mm, pitch
+1.5875 mm), in inches or in metres. Their values are multiples of 1/64 in or 0.01 in, which
+the metric steps turn into wrong round millimetres (1.5875 -> 1.59) or leave alone. Which
+system a part was designed in is read off its values (:func:`choose_system`): a value that lies
+on a coarse lattice (a multiple of 1/2 in) is strong evidence, one on a lattice finer than its
+uncertainty none at all, and inch must explain several values clearly better than metric does
+before the part is taken for inches. An inch part's values then try the inch steps first
+(:data:`INCH_STEPS`), the metric ones after (a metric bolt in an inch part).
+
 Repeated values (equal holes, equal pads) are first made one value: values within their
 uncertainty of each other are replaced by their mean (:func:`unify`), then snapped once.
 """
@@ -21,6 +30,24 @@ import numpy as np
 #: Round steps tried, coarsest first, in units of :func:`unit_step`.
 STEPS = (1.0, 0.5, 0.1, 0.05, 0.01, 0.005)
 
+#: Round steps of a part designed in inches, in inches, coarsest first: fractions down to 1/64
+#: and decimal inches (0.1, 0.01).
+INCH_STEPS = (1.0, 0.5, 0.25, 0.125, 0.1, 1 / 16, 1 / 32, 1 / 64, 0.01)
+
+#: One inch in the mesh's length unit: a mesh in mm, in inches, in metres.
+INCH_SCALES = (25.4, 1.0, 0.0254)
+
+#: Evidence (natural log of a likelihood ratio) by which inch must beat metric: 100 to 1,
+#: over and above the choice among the three scales.
+INCH_MARGIN = math.log(100.0)
+
+#: Distinct values inch must explain clearly better than metric (by 8 to 1 each): one or two
+#: values (a 12.7 mm plate) prove nothing, metric designers use 25.4 too.
+INCH_MIN_VALUES = 3
+
+#: The likelihood ratio by which a value must favour inch to count for INCH_MIN_VALUES.
+INCH_FAVOUR = 8.0
+
 
 def unit_step(size: float) -> float:
     """The part's round unit: 1 for a part 1 to 10,000 across (mm), 0.001 below (a part in
@@ -33,19 +60,97 @@ def unit_step(size: float) -> float:
     return 1.0 if size < 1e4 else 1e3
 
 
-def snap_value(x: float, unit: float, tol: float) -> float:
-    """``x`` moved to the coarsest multiple of ``STEPS * unit`` within ``tol``, else ``x``."""
+def _digits(step: float, extra: int) -> int:
+    """Decimals that keep a multiple of ``step`` exact (0.1 * 3 is 0.30000000000000004)."""
+    return max(0, -int(math.floor(math.log10(step))) + extra)
+
+
+def _candidates(unit: float, inch: float | None) -> list[tuple[float, int]]:
+    """``(step, decimals)`` in the order tried: inch steps first for an inch part.
+
+    Metric steps keep one decimal below the step (their multiples have no more); inch steps
+    six (1/64 in is 0.396875 mm, 0.015625 in, 0.000396875 m).
+    """
+    out = [(s * inch, _digits(s * inch, 6)) for s in INCH_STEPS] if inch else []
+    return out + [(s * unit, _digits(s * unit, 1)) for s in STEPS]
+
+
+def snap_value(x: float, unit: float, tol: float, inch: float | None = None) -> float:
+    """``x`` moved to the coarsest multiple of ``STEPS * unit`` within ``tol``, else ``x``.
+
+    With ``inch`` (one inch in the mesh's unit) the multiples of ``INCH_STEPS * inch`` are
+    tried first.
+    """
     x = float(x)
     if not math.isfinite(x) or not tol > 0:
         return x
-    for s in STEPS:
-        step = s * unit
+    for step, digits in _candidates(unit, inch):
         r = round(x / step) * step
         if abs(r - x) <= tol:
-            # keep the round value's digits (0.1 * 3 is 0.30000000000000004)
-            digits = max(0, -int(math.floor(math.log10(step))) + 1)
             return round(r, digits)
     return x
+
+
+def lattice_evidence(x: float, tol: float, steps) -> float:
+    """How much likelier ``x`` is as a designer's round number on ``steps`` than at random.
+
+    A value drawn from the multiples of a step ``s`` (each step equally likely) and measured to
+    within ``tol`` lands in a window of ``2 tol`` around one of them; a random value does so
+    with chance ``2 tol / s``. The ratio summed over the steps ``x`` lies on, ``s / (2 tol)``
+    each, divided by the number of steps (a system with more steps explains more by chance).
+    Steps finer than ``4 tol`` are left out: every value lies on them.
+    """
+    x = abs(float(x))
+    if not tol > 0 or not math.isfinite(x):
+        return 0.0
+    r = 0.0
+    for s in steps:
+        if s >= 4 * tol and abs(x - round(x / s) * s) <= tol:
+            r += s / (2 * tol)
+    return r / len(steps)
+
+
+def choose_system(values, tols, size: float) -> dict:
+    """The part's unit system read off its values: metric, or inch at one of three scales.
+
+    Every distinct non-zero value (repeats are one design decision, zero lies on every
+    lattice) scores ``log((1 + R_inch) / (1 + R_metric))`` with ``R`` the
+    :func:`lattice_evidence` (the 1 is the value being random). Inch at the best of
+    :data:`INCH_SCALES` wins when its total beats metric by :data:`INCH_MARGIN` (plus the
+    choice among the scales) and at least :data:`INCH_MIN_VALUES` distinct values favour it by
+    :data:`INCH_FAVOUR` to 1 each (a quarter-mm value, 1.25, favours inches-in-an-inch-mesh
+    only 5 to 1: metric pitches must not make a mm part inch). Returns ``{"system", "inch", "evidence", "inch_values"}`` (``inch``: one inch
+    in the mesh's unit, or None).
+    """
+    unit = unit_step(size)
+    v = np.abs(np.asarray(values, dtype=np.float64).ravel())
+    t = np.broadcast_to(np.asarray(tols, dtype=np.float64), v.shape)
+    keep = np.isfinite(v) & (t > 0) & (v > t)
+    v, t = v[keep], t[keep]
+    # distinct values: sorted, a new one where the gap exceeds the larger tolerance
+    order = np.argsort(v)
+    v, t = v[order], t[order]
+    if len(v):
+        new = np.concatenate([[True], np.diff(v) > np.maximum(t[1:], t[:-1])])
+        v, t = v[new], t[new]
+    metric = [1.0 + lattice_evidence(x, tx, [s * unit for s in STEPS]) for x, tx in zip(v, t)]
+    best = {"system": "metric", "inch": None, "evidence": 0.0, "inch_values": 0}
+    for inch in INCH_SCALES:
+        ratio = np.array([(1.0 + lattice_evidence(x, tx, [s * inch for s in INCH_STEPS])) / m
+                          for x, tx, m in zip(v, t, metric)])
+        if not len(ratio):
+            break
+        ev = float(np.sum(np.log(ratio)))
+        n = int(np.count_nonzero(ratio >= INCH_FAVOUR))
+        if ev > best["evidence"]:
+            best.update(evidence=ev, inch_values=n, inch=inch)
+    if (best["evidence"] >= INCH_MARGIN + math.log(len(INCH_SCALES))
+            and best["inch_values"] >= INCH_MIN_VALUES):
+        best["system"] = "inch"
+    else:
+        best["inch"] = None
+    best["evidence"] = round(best["evidence"], 2)
+    return best
 
 
 def unify(values, tol: float) -> np.ndarray:
@@ -62,19 +167,47 @@ def unify(values, tol: float) -> np.ndarray:
     return out
 
 
-class Snapper:
-    """Snaps the values of one model; counts what it changed (for the report)."""
+class Recorder:
+    """A first pass standing in for :class:`Snapper`: returns every value unchanged and keeps
+    it with its tolerance, so the unit system can be chosen from all of them before any
+    snaps."""
 
-    def __init__(self, size: float, tol: float):
+    def __init__(self, tol: float):
+        self.tol = float(tol)
+        self.values: list[float] = []
+        self.tols: list[float] = []
+
+    def __call__(self, x: float, tol: float | None = None) -> float:
+        self.note(x, tol)
+        return x
+
+    def note(self, x: float, tol: float | None = None) -> None:
+        """Keep ``x`` as evidence only (a length that follows from two snapped ends)."""
+        self.values.append(float(x))
+        self.tols.append(self.tol if tol is None else float(tol))
+
+
+class Snapper:
+    """Snaps the values of one model; counts what it changed (for the report).
+
+    ``values`` / ``tols`` (a :class:`Recorder`'s) choose the unit system; without them the
+    part is metric.
+    """
+
+    def __init__(self, size: float, tol: float, values=None, tols=None):
         self.unit = unit_step(size)
         self.tol = float(tol)
+        self.system = {"system": "metric", "inch": None, "evidence": 0.0, "inch_values": 0}
+        if values is not None and len(values):
+            self.system = choose_system(values, self.tol if tols is None else tols, size)
+        self.inch = self.system["inch"]
         self.snapped = 0
         self.kept = 0
         self.max_change = 0.0
 
     def __call__(self, x: float, tol: float | None = None) -> float:
         t = self.tol if tol is None else float(tol)
-        y = snap_value(x, self.unit, t)
+        y = snap_value(x, self.unit, t, self.inch)
         if y != x:
             self.snapped += 1
             self.max_change = max(self.max_change, abs(y - float(x)))
@@ -82,6 +215,14 @@ class Snapper:
             self.kept += 1
         return y
 
+    def note(self, x: float, tol: float | None = None) -> None:
+        """Evidence for the unit system only (see :class:`Recorder`): nothing to snap."""
+
     def summary(self) -> dict:
-        return {"unit": self.unit, "tolerance": self.tol, "snapped": self.snapped,
-                "kept": self.kept, "max_change": self.max_change}
+        """``unit``: the metric round unit; ``system``: "metric" or "inch"; ``inch``: one inch
+        in the mesh's unit (None for metric); ``evidence``: the log-likelihood lead of inch
+        over metric; ``inch_values``: the distinct values favouring inch."""
+        return {"unit": self.unit, "system": self.system["system"], "inch": self.inch,
+                "evidence": self.system["evidence"], "inch_values": self.system["inch_values"],
+                "tolerance": self.tol, "snapped": self.snapped, "kept": self.kept,
+                "max_change": self.max_change}
