@@ -37,13 +37,25 @@ INCH_STEPS = (1.0, 0.5, 0.25, 0.125, 0.1, 1 / 16, 1 / 32, 1 / 64, 0.01)
 #: One inch in the mesh's length unit: a mesh in mm, in inches, in metres.
 INCH_SCALES = (25.4, 1.0, 0.0254)
 
-#: Evidence (natural log of a likelihood ratio) by which inch must beat metric: 100 to 1,
-#: over and above the choice among the three scales.
-INCH_MARGIN = math.log(100.0)
+#: Evidence (natural log of a likelihood ratio) by which inch must beat metric: 1000 to 1.
+#: Random values reach a likelihood ratio of K by chance in at most 1/K of parts (Markov: its
+#: mean is 1), so with the three scales tried at most 0.3 % of random parts are taken for inch.
+INCH_MARGIN = math.log(1000.0)
 
-#: Distinct values inch must explain clearly better than metric (by 8 to 1 each): one or two
-#: values (a 12.7 mm plate) prove nothing, metric designers use 25.4 too.
-INCH_MIN_VALUES = 3
+#: Distinct values inch must explain clearly better than metric (by INCH_FAVOUR to 1 each),
+#: among at least INCH_MIN_DISTINCT: one or two values (a 12.7 mm plate) prove nothing,
+#: metric designers use 25.4 too.
+INCH_MIN_VALUES = 2
+INCH_MIN_DISTINCT = 3
+
+#: ... and at least this share of the distinct values: a random value favours inch 8 to 1 by
+#: chance about once in 30-40 (it lands on 1/64 in at a 2e-5 tolerance), so among 40 values
+#: of which most are random positions two such hits are no proof.
+INCH_MIN_SHARE = 0.1
+
+#: Sizes (in inches) a part taken for inches may have: a mesh 14 units across is 14 in or
+#: 14 mm, not 14 m (551 in); the scales that make it one are not tried.
+INCH_SIZES = (0.1, 200.0)
 
 #: The likelihood ratio by which a value must favour inch to count for INCH_MIN_VALUES.
 INCH_FAVOUR = 8.0
@@ -116,11 +128,13 @@ def choose_system(values, tols, size: float) -> dict:
     Every distinct non-zero value (repeats are one design decision, zero lies on every
     lattice) scores ``log((1 + R_inch) / (1 + R_metric))`` with ``R`` the
     :func:`lattice_evidence` (the 1 is the value being random). Inch at the best of
-    :data:`INCH_SCALES` wins when its total beats metric by :data:`INCH_MARGIN` (plus the
-    choice among the scales) and at least :data:`INCH_MIN_VALUES` distinct values favour it by
-    :data:`INCH_FAVOUR` to 1 each (a quarter-mm value, 1.25, favours inches-in-an-inch-mesh
-    only 5 to 1: metric pitches must not make a mm part inch). Returns ``{"system", "inch", "evidence", "inch_values"}`` (``inch``: one inch
-    in the mesh's unit, or None).
+    :data:`INCH_SCALES` (those that make the part :data:`INCH_SIZES` inches across) wins when
+    its total beats metric by :data:`INCH_MARGIN`, there are :data:`INCH_MIN_DISTINCT`
+    distinct values and at least :data:`INCH_MIN_VALUES` of them (and :data:`INCH_MIN_SHARE`)
+    favour inch by :data:`INCH_FAVOUR` to 1 each (a quarter-mm value, 1.25, favours
+    inches-in-an-inch-mesh only 5 to 1: metric pitches must not make a mm part inch).
+    Returns ``{"system", "inch", "evidence", "inch_values"}`` (``inch``: one inch in the
+    mesh's unit, or None).
     """
     unit = unit_step(size)
     v = np.abs(np.asarray(values, dtype=np.float64).ravel())
@@ -136,6 +150,8 @@ def choose_system(values, tols, size: float) -> dict:
     metric = [1.0 + lattice_evidence(x, tx, [s * unit for s in STEPS]) for x, tx in zip(v, t)]
     best = {"system": "metric", "inch": None, "evidence": 0.0, "inch_values": 0}
     for inch in INCH_SCALES:
+        if not INCH_SIZES[0] <= size / inch <= INCH_SIZES[1]:
+            continue
         ratio = np.array([(1.0 + lattice_evidence(x, tx, [s * inch for s in INCH_STEPS])) / m
                           for x, tx, m in zip(v, t, metric)])
         if not len(ratio):
@@ -144,8 +160,9 @@ def choose_system(values, tols, size: float) -> dict:
         n = int(np.count_nonzero(ratio >= INCH_FAVOUR))
         if ev > best["evidence"]:
             best.update(evidence=ev, inch_values=n, inch=inch)
-    if (best["evidence"] >= INCH_MARGIN + math.log(len(INCH_SCALES))
-            and best["inch_values"] >= INCH_MIN_VALUES):
+    if (best["evidence"] >= INCH_MARGIN
+            and best["inch_values"] >= max(INCH_MIN_VALUES, INCH_MIN_SHARE * len(v))
+            and len(v) >= INCH_MIN_DISTINCT):
         best["system"] = "inch"
     else:
         best["inch"] = None
