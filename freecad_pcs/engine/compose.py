@@ -278,6 +278,8 @@ class Candidate:
     # a cut that opens into air at its top (t1) only: the sketch goes on that face, into it
     opens_top: bool = False
     face_t: float | None = None
+    # a threaded revolution's helix: {"loops2d", "pitch", "height", "left_handed", "crisp"}
+    helix: dict | None = None
 
 
 def _nesting(loops2d) -> list[int]:
@@ -672,10 +674,14 @@ class _Direction:
         orbit = float(np.average(np.linalg.norm(cs[near] - c, axis=1) / rs[near],
                                  weights=ws[near]))
         if orbit >= ORBIT:
+            self._share = None
             major = self._majority_revolve(axis_point, r, z, half, params)
             if major is not None and \
                     self._wrong_cells(major, cand) < 0.85 * self._wrong_cells(cand, major):
                 out.append(major)
+                thread = self._thread_candidate(axis_point, r, z, params)
+                if thread is not None:
+                    out.append(thread)
         return out
 
     def _wrong_cells(self, cand, other) -> int:
@@ -717,18 +723,9 @@ class _Direction:
         mask = np.where(cnt > 0, 2 * ins >= cnt, meridian)
         if np.array_equal(mask, meridian):
             return None
-        # the share's 1/2 level, between cell centres; a mirrored column at r < 0 so the
-        # profile runs along the axis, then cut there
         share = np.where(cnt > 0, ins / np.maximum(cnt, 1), meridian.astype(np.float64))
-        field = np.vstack([share[:1], share])
-        loops = []
-        for q in contour_loops(field, frame.lo + np.array([-0.5, 0.5]) * frame.step,
-                               frame.step):
-            q = _clip_half_plane(q)
-            if q is not None and len(q) >= 3:
-                q = simplify_loop(q, 0.5 * float(frame.step.max()))
-                if len(q) >= 3 and abs(loop_area(q)) > 0:
-                    loops.append(q)
+        self._share = (frame, cnt, share)
+        loops = _profile_loops(share, frame)
         if not loops:
             return None
         ras = frame.filled(loops)
@@ -738,6 +735,154 @@ class _Direction:
                          f"{self.evidence}")
         cand.axis_point = axis_point
         return cand
+
+    def _thread_candidate(self, axis_point, r, z, params) -> Candidate | None:
+        """A threaded revolution: a core (the majority profile without the thread) and a helix
+        of the thread's tooth, as one candidate; None where no pitch makes the sections crisp.
+
+        The thread zone is where cells are partly inside over the turn (share 0.15-0.85). Its
+        grid points are unwound along trial helices: at the right pitch and hand, the phase
+        ``w = z - s p theta / 2 pi (mod p)`` puts every point of the same tooth position in one
+        (r, w) cell, so the cells' inside shares are near 0 or 1 (crisp); at a wrong one they
+        blur to the turn's average. Trial pitches from 3 grid cells to half the zone, 1 %
+        apart, both hands; the smallest pitch within 5 % of the crispest (its multiples are as
+        crisp), refined to 0.01 %. The tooth is the 1/2 level of the unwound shares over one
+        period less a tenth (a tooth as wide as the pitch would meet itself), reaching two
+        cells into the core so the helix and the core overlap.
+        Angles are measured from the sketch's u axis (``e1``) towards its normal (``-e2``).
+        """
+        if getattr(self, "_share", None) is None:
+            return None
+        frame, cnt, share = self._share
+        hr, hz = float(frame.step[0]), float(frame.step[1])
+        partial = (cnt > 0) & (share > 0.15) & (share < 0.85)
+        # the thread's band of radii: the rows partly inside over the most heights; its
+        # heights: the longest run of columns partly inside over most of the band (a screw's
+        # countersunk head and cross recess are partial too, at other radii or only some)
+        per_row = partial.sum(axis=1)
+        if per_row.max() < 6:
+            return None
+        rows = np.flatnonzero(per_row >= 0.5 * per_row.max())
+        i_in, i_out = int(rows[0]), int(rows[-1]) + 1
+        if i_out - i_in < 2:
+            return None
+        cols = np.flatnonzero(partial[i_in:i_out].mean(axis=0) >= 0.5)
+        if len(cols) < 6:
+            return None
+        runs = np.split(cols, np.flatnonzero(np.diff(cols) > 3) + 1)
+        run = max(runs, key=len)
+        j0, j1 = int(run[0]), int(run[-1]) + 1
+        if j1 - j0 < 6:
+            return None
+        r_in, r_out = frame.lo[0] + i_in * hr, frame.lo[0] + i_out * hr
+        z_a, z_b = frame.lo[1] + j0 * hz, frame.lo[1] + j1 * hz
+        rel = self.body.points - axis_point
+        theta = np.mod(np.arctan2(rel @ (-self.e2), rel @ self.e1), 2 * np.pi)
+        occ = self.body.occ
+        zone = np.flatnonzero((r >= r_in - 2 * hr) & (r < r_out + hr) & (z >= z_a) & (z < z_b))
+        if len(zone) < 200:
+            return None
+        rs, zs, ts, os_ = r[zone], z[zone], theta[zone] / (2 * np.pi), occ[zone]
+        ri = np.floor((rs - (r_in - 2 * hr)) / hr).astype(np.int64)
+        nr = int(ri.max()) + 1
+
+        def unwound(p, sign):
+            nw = max(12, int(round(2 * p / hz)))  # phase cells: every point of the zone
+            # falls in one, many to a cell
+            w = np.mod(zs - sign * p * ts, p)
+            wi = np.minimum((w / p * nw).astype(np.int64), nw - 1)
+            flat = ri * nw + wi
+            c = np.bincount(flat, minlength=nr * nw)
+            n = np.bincount(flat, weights=os_, minlength=nr * nw)
+            sh = n / np.maximum(c, 1)
+            crisp = float(np.sum(c * (2 * sh - 1) ** 2) / max(c.sum(), 1))
+            return crisp, sh.reshape(nr, nw), c.reshape(nr, nw), nw
+
+        span = z_b - z_a
+        lo_p, hi_p = 3 * hz, 0.5 * span
+        if hi_p <= lo_p:
+            return None
+        trial = np.exp(np.arange(np.log(lo_p), np.log(hi_p), np.log(1.01)))
+        scores = np.array([[unwound(p, sg)[0] for p in trial] for sg in (1.0, -1.0)])
+        base = float(np.sum(cnt[i_in:i_out, j0:j1] * (2 * share[i_in:i_out, j0:j1] - 1) ** 2)
+                     / max(cnt[i_in:i_out, j0:j1].sum(), 1))
+        best = float(scores.max())
+        if best < 0.6 or best < base + 0.25:
+            return None
+        k_s, k_p = np.argwhere(scores >= 0.95 * best)[np.argmin(
+            trial[np.argwhere(scores >= 0.95 * best)[:, 1]])]
+        sign = 1.0 if k_s == 0 else -1.0
+        pitch = float(trial[k_p])
+        for rel, step in ((0.02, 0.001), (0.001, 0.0001)):
+            fine = pitch * (1 + np.arange(-rel, rel + step / 2, step))
+            pitch = float(fine[np.argmax([unwound(p, sign)[0] for p in fine])])
+        crisp, sh, c, nw = unwound(pitch, sign)
+        # the tooth in the middle of the period, a tenth of it left empty
+        profile = sh[2:].sum(axis=0)
+        kern = np.ones(3) / 3
+        sm = np.convolve(np.concatenate([profile[-1:], profile, profile[:1]]), kern, "valid")
+        shift = int(np.argmax(sm)) - nw // 2
+        sh = np.roll(sh, -shift, axis=1)
+        dw = pitch / nw
+        keep = np.abs((np.arange(nw) + 0.5) * dw - 0.5 * pitch) <= 0.42 * pitch
+        field = np.where(keep[None, :], sh, 0.0)
+        loops = contour_loops(field, np.array([r_in - 1.5 * hr, (shift + 0.5) * dw]),
+                              np.array([hr, dw]))
+        loops = [simplify_loop(q, 0.5 * max(hr, dw)) for q in loops]
+        loops = [q for q in loops if len(q) >= 3 and loop_area(q) > 0]
+        if not loops:
+            return None
+        tooth = max(loops, key=loop_area)
+        if tooth[:, 0].min() <= 0 or np.ptp(tooth[:, 1]) >= pitch:
+            return None
+        # placed at the thread's start: its lowest point at or above z_a
+        tooth = tooth + np.array([0.0, np.ceil((z_a - tooth[:, 1].min()) / pitch) * pitch])
+        v0 = float(tooth[:, 1].min())
+        height = float(z_b - tooth[:, 1].max())
+        if height < pitch:
+            return None
+        # the core: the majority profile with the thread zone's partial cells taken out
+        core_share = share.copy()
+        core_share[i_in:, j0:j1] = np.minimum(core_share[i_in:, j0:j1], 0.0)
+        core = _profile_loops(core_share, frame)
+        if not core:
+            return None
+        core_ras = frame.filled(core)
+        in_core = core_ras.contains(np.stack([r, z], axis=1))
+        # the helix's grid points: phase phi = s theta (mod one turn) plus whole turns
+        tr = Raster.frame(tooth.min(axis=0) - hr, tooth.max(axis=0) + hr,
+                          params.raster_cells).filled([tooth])
+        turn = np.mod(sign * theta / (2 * np.pi), 1.0)
+        k = np.floor((z - pitch * turn - v0) / pitch)
+        v = z - pitch * (turn + k)
+        phi = turn + k  # in turns
+        in_helix = (k >= 0) & (phi <= height / pitch) & tr.contains(np.stack([r, v], axis=1))
+        idx = np.flatnonzero(in_core | in_helix)
+        cand = Candidate("revolve", "add", "threaded revolution", self.index, self.tmin,
+                         self.tmax, core, core_ras, idx,
+                         f"a core and a {pitch:.4g} pitch thread about an axis from "
+                         f"{self.evidence}")
+        cand.axis_point = axis_point
+        # ``sign`` > 0: z grows with theta, measured from e1 towards -e2, i.e. clockwise
+        # about +d: a left-handed thread (right-handed: counter-clockwise, the right-hand rule)
+        cand.helix = {"loops2d": [tooth], "pitch": pitch, "height": height,
+                      "left_handed": bool(sign > 0), "crisp": crisp}
+        return cand
+
+
+def _profile_loops(share: np.ndarray, frame: Raster) -> list[np.ndarray]:
+    """The 1/2 level of a (r, z) share field (cells of ``frame``), between cell centres, as
+    half-profile loops: a mirrored column at r < 0 so the profile runs along the axis, then
+    cut there; simplified to half a cell."""
+    field = np.vstack([share[:1], share])
+    loops = []
+    for q in contour_loops(field, frame.lo + np.array([-0.5, 0.5]) * frame.step, frame.step):
+        q = _clip_half_plane(q)
+        if q is not None and len(q) >= 3:
+            q = simplify_loop(q, 0.5 * float(frame.step.max()))
+            if len(q) >= 3 and abs(loop_area(q)) > 0:
+                loops.append(q)
+    return loops
 
 
 def _kasa(q) -> tuple[np.ndarray, float, float]:
@@ -997,9 +1142,6 @@ def _designer_form(seq, cands, dirs, body, params, memo: dict | None = None) -> 
     ``memo`` keeps each loop's simplified points and primitive between calls (the residual
     rounds select mostly the same loops again; their segmentation was a third of the stage).
     """
-    from freecad_pcs.engine.profiles import fit_primitive
-    from freecad_pcs.engine.segment import segment_loop
-
     items = []
     for ci, role, gain in seq:
         c = cands[ci]
@@ -1046,32 +1188,7 @@ def _designer_form(seq, cands, dirs, body, params, memo: dict | None = None) -> 
         c = it["c"]
         D = dirs[c.direction]
         size = D.size
-        loops = []
-        for q in it["loops"]:
-            key = (q.shape, q.tobytes(), size, free_tol)
-            if memo is not None and key in memo:
-                loops.append(copy.deepcopy(memo[key]))
-                continue
-            qs = simplify_loop(q, 2e-4 * size)
-            prim = None
-            try:
-                # lines, arcs and circles from the raw slice loop (its exact CAD vertices)
-                prim = segment_loop(q)
-            except (ValueError, np.linalg.LinAlgError, FloatingPointError):
-                prim = None
-            if prim is None:
-                if free_tol > 2e-4 * size:
-                    thin = simplify_loop(q, free_tol)
-                    # thinning may cut across a narrow neck: keep the finer loop then
-                    if not self_intersects(thin) or self_intersects(qs):
-                        qs = thin
-                try:
-                    prim = fit_primitive(qs, closed=True)
-                except (ValueError, np.linalg.LinAlgError, FloatingPointError):
-                    prim = None
-            loops.append({"points2d": qs.tolist(), "primitive": prim})
-            if memo is not None:
-                memo[key] = copy.deepcopy(loops[-1])
+        loops = _designer_loops(it["loops"], size, free_tol, memo)
         if c.kind == "extrude":
             origin = c.t0 * D.d
             plane = {"origin": origin.tolist(), "normal": D.d.tolist(), "xdir": D.e1.tolist()}
@@ -1100,6 +1217,15 @@ def _designer_form(seq, cands, dirs, body, params, memo: dict | None = None) -> 
         feat["gain"] = float(it["gain"])
         feat["source"] = f"{c.what}, {c.source}"
         feats.append(feat)
+        if c.helix is not None:
+            hx = c.helix
+            feats.append({"name": "Helix thread", "type": "helix", "role": "add",
+                          "plane": dict(feat["plane"]),
+                          "loops": _designer_loops([np.asarray(q) for q in hx["loops2d"]],
+                                                   size, free_tol, memo),
+                          "pitch": float(hx["pitch"]), "height": float(hx["height"]),
+                          "left_handed": bool(hx["left_handed"]), "gain": 0.0,
+                          "source": f"the thread of {name}, {c.source}"})
     # unique names
     count = {}
     for ft in feats:
@@ -1110,6 +1236,41 @@ def _designer_form(seq, cands, dirs, body, params, memo: dict | None = None) -> 
             seen[ft["name"]] = seen.get(ft["name"], 0) + 1
             ft["name"] = f"{ft['name']} {seen[ft['name']]}"
     return feats
+
+
+def _designer_loops(qs_in, size, free_tol, memo) -> list[dict]:
+    """``{"points2d", "primitive"}`` per loop: lines, arcs and circles where the loop is
+    made of them (:func:`segment_loop`), else a fitted primitive of the (thinned) points."""
+    from freecad_pcs.engine.profiles import fit_primitive
+    from freecad_pcs.engine.segment import segment_loop
+
+    loops = []
+    for q in qs_in:
+        key = (q.shape, q.tobytes(), size, free_tol)
+        if memo is not None and key in memo:
+            loops.append(copy.deepcopy(memo[key]))
+            continue
+        qs = simplify_loop(q, 2e-4 * size)
+        prim = None
+        try:
+            # lines, arcs and circles from the raw slice loop (its exact CAD vertices)
+            prim = segment_loop(q)
+        except (ValueError, np.linalg.LinAlgError, FloatingPointError):
+            prim = None
+        if prim is None:
+            if free_tol > 2e-4 * size:
+                thin = simplify_loop(q, free_tol)
+                # thinning may cut across a narrow neck: keep the finer loop then
+                if not self_intersects(thin) or self_intersects(qs):
+                    qs = thin
+            try:
+                prim = fit_primitive(qs, closed=True)
+            except (ValueError, np.linalg.LinAlgError, FloatingPointError):
+                prim = None
+        loops.append({"points2d": qs.tolist(), "primitive": prim})
+        if memo is not None:
+            memo[key] = copy.deepcopy(loops[-1])
+    return loops
 
 
 def _flip_v(loops: list[dict]) -> list[dict]:
@@ -1211,6 +1372,12 @@ def snap_features(feats: list[dict], size: float, rel_tol: float = 2e-5, _sn=Non
                 ft["length"] = float(t1 - t0)
             else:
                 ft["length"] = sn(float(ft["length"]))
+        if ft["type"] == "helix":
+            # the pitch as designed (1/4-20: 1.27 mm); the thread's length is its own
+            # (to 0.1 % of itself: over ten turns a drift of a hundredth of the pitch, below
+            # what the grid resolves; the search steps 0.01 %)
+            ft["pitch"] = sn(float(ft["pitch"]), max(base_tol, 1e-3 * float(ft["pitch"])))
+            ft["height"] = sn(float(ft["height"]))
         arc_centres = [np.asarray(sg["center"], dtype=float) for lp in ft["loops"]
                        for sg in (lp.get("primitive") or {}).get("segments", [])
                        if sg.get("type") == "arc"]

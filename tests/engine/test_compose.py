@@ -412,53 +412,74 @@ def test_contour_loops_of_a_sampled_ring():
     assert len(edge) == 1 and slices.loop_area(edge[0]) > 0
 
 
-def screw_part():
-    """A crude single-start thread (a circle 0.6 off the axis, twisted ten turns over 20 mm)
-    under a round head: every section is a circle, none about the axis."""
+def screw_part(twist=360.0 * 10):
+    """A crude single-start thread (a circle 0.6 off the axis, twisted ten turns over 20 mm:
+    pitch 2, right-handed for a positive twist) under a round head: every section is a circle,
+    none about the axis."""
     circle = mf.CrossSection.circle(3.0, 48).translate([0.6, 0.0])
-    shank = mf.Manifold.extrude(circle, 20.0, 320, 360.0 * 10)
+    shank = mf.Manifold.extrude(circle, 20.0, 320, twist)
     head = mf.Manifold.cylinder(3.0, 5.0, 5.0, 48).translate([0, 0, 20.0])
     return arrays(shank + head)
 
 
-def test_a_thread_is_revolved_by_its_majority_profile():
-    v, f = compose.prepare_for_compose(*screw_part())
+def _z_direction(v, f):
     p = compose.ComposeParams()
     body = compose._Body(v, f, compose.group_bodies(v, f, compose.face_components(f, len(v)),
                                                     p.min_body_share)[0], p)
     D = compose._Direction(0, np.array([0, 0, 1.0]), body, p, "z")
     D.build_layers()
+    return body, D, p
+
+
+def test_a_thread_is_a_core_and_a_helix():
+    v, f = compose.prepare_for_compose(*screw_part())
+    body, D, p = _z_direction(v, f)
     cands = D.revolve_candidates(p)
-    assert [c.source.split(" about")[0] for c in cands] == [
-        "concentric circles", "cells inside over half a turn"]
+    assert [c.what for c in cands] == ["revolution", "revolution", "threaded revolution"]
+    assert cands[1].source.startswith("cells inside over half a turn")
 
     def iou(c):
         st = np.zeros(len(body.occ), dtype=bool)
         st[c.idx] = True
         return occupancy.iou(st, body.occ)
 
-    meridian, majority = (iou(c) for c in cands)
+    meridian, majority, threaded = (iou(c) for c in cands)
+    # the majority profile beats one meridian; the core with its helix beats both
     assert majority > meridian + 0.02 and majority > 0.8
-    # its profile is a plain shank under the head, at about the radius the thread fills half
-    # of the turn at (sqrt(3^2 - 0.6^2) = 2.94), from the axis (r = 0) out
+    assert threaded > majority + 0.08 and threaded > 0.93
+    # the majority profile is a plain shank under the head, at about the radius the thread
+    # fills half of the turn at (sqrt(3^2 - 0.6^2) = 2.94), from the axis (r = 0) out
     pts = np.vstack(cands[1].loops2d)
     assert pts[:, 0].min() == 0.0
     shank = pts[(pts[:, 1] > 2) & (pts[:, 1] < 18), 0]
     assert_allclose(np.median(shank[shank > 0]), 2.94, atol=0.25)
-    # and the composition starts with it
+    hx = cands[2].helix
+    assert_allclose(hx["pitch"], 2.0, rtol=0.005)
+    assert hx["left_handed"] is False
+    tooth = hx["loops2d"][0]
+    # the tooth reaches out to the crest (3.6) and into the core; narrower than the pitch
+    assert_allclose(tooth[:, 0].max(), 3.6, atol=0.3)
+    assert tooth[:, 0].min() < 2.4 and np.ptp(tooth[:, 1]) < hx["pitch"]
+    assert hx["height"] > 15
+    # the composition: Revolution body (the core), then its Helix thread, pitch snapped
     m = composed(*screw_part())
-    first = m["bodies"][0]["features"][0]
-    assert first["type"] == "revolve" and "half a turn" in first["source"]
-    assert m["iou"] > 0.85
+    feats = m["bodies"][0]["features"]
+    assert [ft["type"] for ft in feats[:2]] == ["revolve", "helix"]
+    assert feats[1]["name"] == "Helix thread" and feats[1]["pitch"] == 2.0
+    assert feats[1]["left_handed"] is False and m["iou"] > 0.93
+
+
+def test_a_left_handed_thread():
+    v, f = compose.prepare_for_compose(*screw_part(twist=-360.0 * 8))
+    body, D, p = _z_direction(v, f)
+    (thread,) = [c for c in D.revolve_candidates(p) if c.helix is not None]
+    assert thread.helix["left_handed"] is True
+    assert_allclose(thread.helix["pitch"], 2.5, rtol=0.005)
 
 
 def test_a_turned_part_keeps_its_meridian_profile():
-    # the cup's meridian is its profile: no second (majority) revolution is offered
+    # the cup's meridian is its profile: no majority revolution, no thread
     v, f = compose.prepare_for_compose(*cup_part())
-    p = compose.ComposeParams()
-    body = compose._Body(v, f, compose.group_bodies(v, f, compose.face_components(f, len(v)),
-                                                    p.min_body_share)[0], p)
-    D = compose._Direction(0, np.array([0, 0, 1.0]), body, p, "z")
-    D.build_layers()
+    body, D, p = _z_direction(v, f)
     assert [c.source.split(" about")[0] for c in D.revolve_candidates(p)] == [
         "concentric circles"]
