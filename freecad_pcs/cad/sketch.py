@@ -90,6 +90,7 @@ _GEO_ARGS = {
     "DistanceX": (0, 2), "DistanceY": (0, 2),
     "Horizontal": (0,), "Vertical": (0,), "Radius": (0,), "Diameter": (0,), "Block": (0,),
     "Perpendicular": (0, 1), "Parallel": (0, 1), "Equal": (0, 1),
+    "Symmetric": (0, 2, 4),
 }
 
 
@@ -431,6 +432,7 @@ def _polygon_plan(prim: dict, closed: bool, size: float) -> _Plan:
         # centres already set the lines' directions, and a Parallel on top was found
         # redundant in 1 of 4 runs (the tray's chamfers: its rank test sits on the tolerance)
         plan.dims += _line_relations(lines, pairs, segs)
+    _symmetries(plan, size)
     plan.fixed = (0, plan.ends[0][0], [float(x) for x in plan.points[0][0]])
     return plan
 
@@ -910,6 +912,62 @@ def _completion(plan: _Plan, offset: int, size: float) -> list:
             out += [(1, e) for e in _fixed_point_constraints(offset + k, 3, (c.x, c.y), size)]
     out.sort(key=lambda pe: pe[0])
     return [(None, *e[1:]) for _, e in out]
+
+
+#: Points whose mirror images differ by at most this fraction of the loop's size are
+#: symmetric (design intent has snapped the values a designer typed; this absorbs rounding).
+SYMMETRY_TOLERANCE = 1e-7
+
+
+def _symmetries(plan: _Plan, size: float) -> None:
+    """``Symmetric`` constraints (added to ``plan.dims``) for the plan's points that mirror
+    each other about the sketch's V or H axis: the outline a designer centres on an axis (a
+    trapezoid, a flange's profile) stays centred when a corner moves, and one constraint
+    replaces two coordinates. Not for rectangles (their Width / Height and sides already say
+    it) nor outlines with points mirrored only about the origin (see below). A pair about an
+    axis that are the two ends of one line perpendicular to it
+    make that line's ``Horizontal`` / ``Vertical`` redundant: it goes, as the Sketcher drops
+    it when a designer adds the symmetry. The solver drops what else is redundant (the second
+    diagonal of a rectangle).
+    """
+    pts = []
+    n = len(plan.points)
+    for k, g in enumerate(plan.geometry[:n]):
+        pos0 = plan.ends[k][0]
+        if pos0 in (1, 2):
+            pts.append((k, pos0, np.asarray(plan.points[k][0], dtype=float)))
+        if isinstance(g, Part.ArcOfCircle):
+            pts.append((k, 3, np.array([g.Center.x, g.Center.y])))
+    if len(pts) < 2:
+        return
+    xy = np.array([p[2] for p in pts])
+    tol = SYMMETRY_TOLERANCE * size
+    about_origin, about_axis = [], []
+    for a in range(len(pts)):
+        for b in range(a + 1, len(pts)):
+            pa, pb = xy[a], xy[b]
+            (ga, qa, _), (gb, qb, _) = pts[a], pts[b]
+            # a pair on an axis, mirrored about the origin, mirrors about the other axis too:
+            # that is how it counts (a trapezoid standing on the H axis is symmetric about V)
+            if abs(pa[0] + pb[0]) <= tol and abs(pa[1] - pb[1]) <= tol and abs(pa[0]) > tol:
+                about_axis.append(((None, "Symmetric", ga, qa, gb, qb, -2), "Horizontal"))
+            elif abs(pa[1] + pb[1]) <= tol and abs(pa[0] - pb[0]) <= tol and abs(pa[1]) > tol:
+                about_axis.append(((None, "Symmetric", ga, qa, gb, qb, -1), "Vertical"))
+            elif np.abs(pa + pb).max() <= tol and np.abs(pa).max() > tol:
+                about_origin.append((None, "Symmetric", ga, qa, gb, qb, -1, 1))
+    if about_origin or plan.name == "rectangle":
+        # about the origin (a centred rectangle's diagonals) the solver kept coordinates
+        # beside the symmetries that then fought a changed Width: left to the coordinates
+        return
+    implied = set()
+    for (_, _, ga, qa, gb, qb, _), kind in about_axis:
+        if qa in (1, 2) and qb in (1, 2) and n > 1:
+            # the starts of segments k and k + 1 are the two ends of segment k
+            for k0, k1 in ((ga, gb), (gb, ga)):
+                if (k0 + 1) % n == k1:
+                    implied.add((kind, k0))
+    plan.dims = [d for d in plan.dims if (d[1], d[2] if len(d) > 2 else None) not in implied]
+    plan.dims += [e for e, _ in about_axis]
 
 
 def _coordinate(c: tuple) -> str:

@@ -586,6 +586,35 @@ class TestOther(ModelCase):
         self.assertEqual(kinds.count("Parallel"), 3)
         self.assertVolume(out["shape"], 1.5 * math.sqrt(3) * s * s * T)
 
+    def test_an_outline_symmetric_about_the_v_axis(self):
+        # a trapezoid standing on the H axis, centred on the V axis
+        corners = [(-30.0, 0.0), (30.0, 0.0), (10.0, 20.0), (-10.0, 20.0)]
+        segs = [{"type": "line", "start": list(corners[k]), "end": list(corners[(k + 1) % 4])}
+                for k in range(4)]
+        loop = {"points2d": [list(c) for c in corners],
+                "primitive": {"type": "polygon", "segments": segs, "name": "polygon"}}
+        out = self.build([extrude(0, "Pad trapezoid", "add", plane(), [loop], 3.0)])
+        f = out["features"][0]
+        self.assertTrue(f["ok"], f["error"])
+        self.assertTrue(f["fully_constrained"])
+        sk = f["sketch"]
+        sym = [c for c in sk.Constraints if c.Type == "Symmetric"]
+        self.assertEqual(len(sym), 2)
+        self.assertTrue(all(c.Third == -2 for c in sym))  # about the V axis
+        self.assertVolume(out["shape"], 0.5 * (60.0 + 20.0) * 20.0 * 3.0)
+        # moving one top corner moves its mirror image: the top widens on both sides
+        (dx,) = [k for k, c in enumerate(sk.Constraints) if c.Type == "DistanceX"
+                 and abs(abs(c.Value) - 10.0) < 1e-6]
+        sk.setDatum(dx, 15.0)
+        self.doc.recompute()
+        self.assertEqual(sk.solve(), 0)
+        self.assertVolume(out["bodies"][0].Shape, 0.5 * (60.0 + 30.0) * 20.0 * 3.0)
+        # an off-centre outline gets none
+        out2 = self.build([extrude(0, "Pad base", "add", plane(),
+                                   [rect_loop(5.0, 5.0, 20.0, 10.0)], 3.0)])
+        kinds = [c.Type for c in out2["features"][0]["sketch"].Constraints]
+        self.assertNotIn("Symmetric", kinds)
+
     def test_a_redundant_constraint_found_late_is_removed(self):
         import Sketcher
 
