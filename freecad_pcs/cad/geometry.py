@@ -137,15 +137,15 @@ def simplify_polyline(points, closed: bool, tol: float) -> np.ndarray:
         if j <= i + 1:
             continue
         a, b = p[i], p[j]
-        q = p[i + 1:j]
+        w = p[i + 1:j] - a
         ab = b - a
-        L = float(np.linalg.norm(ab))
-        if L == 0:
-            d = np.linalg.norm(q - a, axis=1)
-        else:
-            d = np.linalg.norm(np.cross(q - a, ab / L), axis=1)
-        k = int(np.argmax(d))
-        if d[k] > tol:
+        L2 = float(ab @ ab)
+        # squared distance to the chord's line: |w|^2 - (w . u)^2 (np.cross's overhead was
+        # most of the sets' drawing: 1 s for busted.STL's five sets)
+        ww = np.einsum("ij,ij->i", w, w)
+        d2 = ww if L2 == 0 else ww - (w @ ab) ** 2 / L2
+        k = int(np.argmax(d2))
+        if d2[k] > tol * tol:
             m = i + 1 + k
             keep[m] = True
             stack += [(i, m), (m, j)]

@@ -135,6 +135,9 @@ def make_set(doc, set_data: dict, analysis=None, group=None, name: str | None = 
     if group is not None:
         group.addObject(obj)
     obj.recompute()
+    # drawn now: not again by the next document recompute (the Body's first feature redrew
+    # every set, a second for busted.STL's five)
+    obj.purgeTouched()
     objects.apply_color(obj)
     _created(obj)
     return obj
