@@ -6,22 +6,34 @@
     one ``PartDesign::Body``; per FEATURE, in order, a sketch inside the Body placed on the
     feature's plane (``MapMode`` Deactivated, ``Placement`` = the plane) holding all its loops
     (an outline and its holes are one sketch, as a designer draws them for one Pad), then
-    ``PartDesign::Pad`` / ``Pocket`` (extrude, add / cut) or ``PartDesign::Revolution`` /
-    ``Groove`` (revolve about the sketch's V axis). Features are labelled by the model's
-    ``name`` (``Pad base``, ``Pocket hole``), sketches ``Sketch <name>``.
+    ``PartDesign::Pad`` / ``Pocket`` (extrude, add / cut), ``PartDesign::Revolution`` /
+    ``Groove`` (revolve about the sketch's V axis) or ``PartDesign::AdditiveHelix`` /
+    ``SubtractiveHelix`` (helix: a thread, the profile screwed along the sketch's V axis).
+    Features are labelled by the model's ``name`` (``Pad base``, ``Pocket hole``), sketches
+    ``Sketch <name>``.
 ``mode="part"``
     the Part workbench: the same sketches, ``Part::Extrusion`` (Solid, FaceMakerBullseye, so
-    holes are holes) / ``Part::Revolution``, then ``Part::Fuse`` / ``Part::Cut`` in order; one
-    result object per body.
+    holes are holes) / ``Part::Revolution`` / ``Part::Sweep`` along a ``Part::Helix`` (Frenet),
+    then ``Part::Fuse`` / ``Part::Cut`` in order; one result object per body.
 
 The MODEL's extrude solid is the region swept from the plane along ``+normal`` by ``length``,
 for cuts as well: a Pocket cuts opposite to its sketch's normal unless ``Reversed``, so pockets
 are made ``Reversed`` and every extruded feature's added/removed shape is checked to lie on
 the ``+normal`` side (flipped otherwise, whatever the FreeCAD version does).
 
+A helix (``pitch``, ``height``, ``left_handed``) uses the revolve's sketch frame: ``e_u`` =
+xdir (radius), ``e_v`` = normal x xdir (the axis, the sketch's V axis), ``e_w`` = e_u x e_v
+(= the normal). A point at angle ``theta`` is ``u cos(theta) e_u + u sin(theta) e_w + v e_v``;
+``left_handed`` False means the thread advances ``+pitch * theta / 2 pi`` along ``+v``, and it
+runs ``height`` along ``+v`` from the profile. Seen as a screw that is a *left-hand* thread
+(``(e_u, e_w, e_v)`` is a left-handed frame), so it is FreeCAD's ``LeftHanded = True``
+(measured on 0.20.2 and 1.0.0 alike); the added shape is checked against the convention
+after the recompute and ``LeftHanded`` / ``Reversed`` flipped if a version disagrees.
+
 Nothing crashes and nothing fails silently: every loop is checked before OCC sees it (at
 least 3 distinct points, an area, no self-intersection, not crossing or repeating another loop
-of the feature, revolve loops in ``u >= 0``) and left out with a warning; after each
+of the feature, revolve loops in ``u >= 0``, helix loops in ``u > 0``) and left out with a
+warning, and a helix's tooth must be narrower along the axis than its pitch; after each
 feature's recompute the solid must be valid, one solid, and have grown (add) or shrunk (cut).
 A feature that fails is removed again with its sketch, and the Body's Tip stays on the last
 good feature. A Body holds one solid: a Pad whose loops would add separate pieces is rebuilt
@@ -30,7 +42,7 @@ feature), the others reported in the feature's ``warnings``; the Part mode keeps
 Every tolerance is relative to the loop's or feature's size (metres or mm).
 
 Redesign handles: the sketches' named constraints (``Radius``, ``Width``, ``Height``, see
-:mod:`freecad_pcs.cad.sketch`) and the features' ``Length`` / ``Angle``.
+:mod:`freecad_pcs.cad.sketch`) and the features' ``Length`` / ``Angle`` / ``Pitch`` / ``Height``.
 """
 
 from __future__ import annotations
@@ -64,7 +76,17 @@ _KINDS = {
     ("extrude", "cut"): ("PartDesign::Pocket", "Pocket"),
     ("revolve", "add"): ("PartDesign::Revolution", "Revolution"),
     ("revolve", "cut"): ("PartDesign::Groove", "Groove"),
+    ("helix", "add"): ("PartDesign::AdditiveHelix", "AdditiveHelix"),
+    ("helix", "cut"): ("PartDesign::SubtractiveHelix", "SubtractiveHelix"),
 }
+
+#: Most turns a helix may make: OCC sweeps every turn as B-spline faces (a few ms a turn
+#: alone, but each boolean with the Body grows with them), so a pitch far below the height
+#: is an engine error, not a thread (an M3 bolt 100 long has 200 turns).
+MAX_HELIX_TURNS = 2000
+
+#: Least gap between a helix's turns, relative to the pitch (see :func:`check_helix_profile`).
+HELIX_GAP = 1e-3
 
 
 class FeatureError(ValueError):
@@ -153,12 +175,13 @@ def clean_loops(feature: dict) -> tuple[list[dict], list[str]]:
 
     A loop is left out when its outline (:func:`loop_outline`) fails :func:`check_loop`, when
     it repeats an earlier loop (two equal loops would cancel under the even-odd rule) or
-    crosses one, and (revolve) when it reaches into ``u < 0``; a primitive-less revolve loop
-    within :data:`AXIS_SNAP` of the axis is moved onto it, and a primitive that is malformed
-    or crosses the axis falls back to the loop's points.
+    crosses one, and (revolve) when it reaches into ``u < 0`` or (helix) to ``u <= 0``; a
+    primitive-less revolve loop within :data:`AXIS_SNAP` of the axis is moved onto it, and a
+    primitive that is malformed or crosses the axis falls back to the loop's points.
     """
     kept, outlines, warnings = [], [], []
     revolve = feature.get("type") == "revolve"
+    helix = feature.get("type") == "helix"
     for k, loop in enumerate(feature.get("loops") or []):
         if not isinstance(loop, dict):
             warnings.append(f"loop {k}: not a dict")
@@ -186,6 +209,12 @@ def clean_loops(feature: dict) -> tuple[list[dict], list[str]]:
                 outline = geometry.dedupe(np.column_stack(
                     [np.maximum(outline[:, 0], 0.0), outline[:, 1]]), closed=True)
                 loop = {**loop, "points2d": outline.tolist(), "primitive": None}
+        if helix and len(outline):
+            # a helix profile on the axis sweeps a degenerate (self-touching) surface: no snap
+            size = float(np.linalg.norm(np.ptp(outline, axis=0)))
+            if outline[:, 0].min() <= LOOP_TOLERANCE * size:
+                warnings.append(f"loop {k}: reaches or crosses the helix axis (u <= 0)")
+                continue
         why = check_loop(outline)
         if why is not None and loop.get("primitive") and loop.get("points2d"):
             # the primitive's segments may cross where its points do not (a fit across a
@@ -236,10 +265,112 @@ def check_feature(feature) -> None:
         length = _number(feature.get("length"))
         if not (length > 0 and math.isfinite(length)):
             raise FeatureError(f"extrude length must be > 0, got {feature.get('length')!r}")
+    elif kind == "helix":
+        pitch, height = _number(feature.get("pitch")), _number(feature.get("height"))
+        if not (pitch > 0 and math.isfinite(pitch)):
+            raise FeatureError(f"helix pitch must be > 0, got {feature.get('pitch')!r}")
+        if not (height > 0 and math.isfinite(height)):
+            raise FeatureError(f"helix height must be > 0, got {feature.get('height')!r}")
+        if height / pitch > MAX_HELIX_TURNS:
+            raise FeatureError(f"helix of {height / pitch:.0f} turns (height {height:g} / "
+                               f"pitch {pitch:g}); at most {MAX_HELIX_TURNS}")
+        if not isinstance(feature.get("left_handed", False), bool):
+            raise FeatureError(
+                f"helix left_handed must be true or false, got {feature.get('left_handed')!r}")
+        n = len(feature.get("loops") or [])
+        if n != 1:
+            raise FeatureError(f"a helix has one profile loop (the tooth), got {n}")
     else:
         angle = _number(feature.get("angle", 360.0))
         if not (0 < angle <= 360.0 + 1e-9):
             raise FeatureError(f"revolve angle must be in (0, 360], got {angle!r}")
+
+
+def check_helix_profile(feature: dict, loops: list[dict]) -> None:
+    """Raise :class:`FeatureError` when a helix's cleaned profile would meet its next turn.
+
+    One turn later the profile is the same loop moved by ``pitch`` along ``v``: a tooth wider
+    than that along ``v`` overlaps it, and one as wide touches it along an edge, where OCC
+    fails: the boolean with the Body (``NCollection_IndexedDataMap::FindFromKey`` on 0.20.2,
+    "Tool shape is not valid for boolean operation" on 1.0.0, where a first feature's helix
+    is an invalid shape). Measured: a gap of 1e-5 of the pitch builds on 0.20.2, not on
+    1.0.0; 1e-4 builds on both. So the tooth must be narrower than the pitch by
+    :data:`HELIX_GAP` (1e-3, ten times that). The extent along ``v`` is a sufficient test (a
+    slanted tooth wider than the pitch might just miss its neighbour: refused all the same,
+    since a designer draws a thread's tooth within one pitch and lets the core carry the
+    root).
+    """
+    if len(loops) != 1:
+        raise FeatureError(f"a helix has one profile loop (the tooth), got {len(loops)}")
+    outline = loop_outline(loops[0])
+    width = float(np.ptp(outline[:, 1]))
+    pitch = float(feature["pitch"])
+    if width >= pitch * (1.0 - HELIX_GAP):
+        raise FeatureError(f"helix tooth {width:.6g} wide along the axis, not less than the "
+                           f"pitch {pitch:.6g}: its turns would touch or intersect each other")
+
+
+def helix_point(plane: dict, u: float, theta: float, v: float) -> np.ndarray:
+    """The model point at radius ``u``, angle ``theta`` (radians), height ``v`` of a helix's
+    frame (see the module's docstring: ``theta`` turns from ``e_u`` towards ``e_w``)."""
+    origin, xdir, ydir, _ = geometry.plane_frame(plane)
+    ew = np.cross(xdir, ydir)
+    return origin + u * math.cos(theta) * xdir + u * math.sin(theta) * ew + v * ydir
+
+
+def _loop_inner_point(outline: np.ndarray) -> np.ndarray | None:
+    """A point well inside the closed polyline: the middle of the widest chord along ``u``
+    through the middle of its ``v`` extent (a centroid may lie outside a hooked tooth)."""
+    v = float(outline[:, 1].min() + outline[:, 1].max()) / 2.0
+    a, b = outline, np.roll(outline, -1, axis=0)
+    straddle = (a[:, 1] > v) != (b[:, 1] > v)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xs = np.sort((a[:, 0] + (v - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1]))[
+            straddle])
+    if len(xs) < 2 or len(xs) % 2:
+        return None
+    pairs = xs.reshape(-1, 2)  # inside between crossings 0-1, 2-3, ...
+    k = int(np.argmax(pairs[:, 1] - pairs[:, 0]))
+    return np.array([float(pairs[k].mean()), v])
+
+
+def _helix_sense(obj, feature: dict, loops: list[dict]) -> tuple[bool, bool | None] | None:
+    """``(advances, handed)`` of a built helix feature's added / cut shape, or None.
+
+    ``advances``: the shape's centre of mass lies along ``+v`` from the profile's (not grown
+    the wrong way); ``handed`` (only when it advances, else None): a point inside the profile,
+    turned by ``phi`` (a quarter turn, less on a short helix), is inside the shape at ``v +
+    pitch * phi / 2 pi`` (the module's convention, mirrored for ``left_handed``) and not when
+    turned by ``-phi``; None when both or neither are. None in all when the probe tells
+    nothing (no shape, no inner point), so nothing is flipped.
+    """
+    try:
+        shape = obj.AddSubShape.copy()
+        if shape.isNull() or not shape.Solids:
+            return None
+        shape.Placement = obj.Placement.multiply(shape.Placement)
+        outline = loop_outline(loops[0])
+        inner = _loop_inner_point(outline)
+        if inner is None:
+            return None
+        plane = feature["plane"]
+        origin, _, ydir, _ = geometry.plane_frame(plane)
+        pitch, height = float(feature["pitch"]), float(feature["height"])
+        com = np.array(tuple(shape.Solids[0].CenterOfMass))
+        advances = float((com - origin) @ ydir) > float(inner[1])
+        if not advances:
+            return False, None
+        sign = -1.0 if feature.get("left_handed", False) else 1.0
+        phi = min(math.pi / 2.0, math.pi * height / pitch)
+        dv = pitch * phi / (2.0 * math.pi)
+        tol = 1e-9 * shape.BoundBox.DiagonalLength
+        u, v = float(inner[0]), float(inner[1]) + dv
+        right = shape.isInside(geometry.vec(helix_point(plane, u, sign * phi, v)), tol, False)
+        mirrored = shape.isInside(geometry.vec(helix_point(plane, u, -sign * phi, v)), tol,
+                                  False)
+    except (RuntimeError, Part.OCCError, ValueError):
+        return None
+    return True, (None if right == mirrored else right)
 
 
 def _number(x) -> float:
@@ -475,6 +606,8 @@ def _body_feature(doc, body, feature, loops, entry, volume, tip):
         obj.Type = "Length"
         obj.Length = float(feature["length"])
         obj.Reversed = role == "cut"  # a Pocket cuts against its sketch's normal by default
+    elif kind == "helix":
+        _set_helix(obj, sk, feature)
     else:
         obj.ReferenceAxis = (sk, ["V_Axis"])
         obj.Angle = float(feature.get("angle", 360.0))
@@ -491,6 +624,8 @@ def _body_feature(doc, body, feature, loops, entry, volume, tip):
         if side is False:
             obj.Reversed = not obj.Reversed
             _recompute(doc)
+    if kind == "helix" and obj.isValid():
+        _orient_helix(doc, obj, feature, loops, entry)
     error = _result_error(obj, volume, role, single=True, check_valid=False)
     after = None
     if error is None:
@@ -506,6 +641,47 @@ def _body_feature(doc, body, feature, loops, entry, volume, tip):
     body.Tip = tip
     _recompute(doc)
     return volume
+
+
+def _orient_helix(doc, obj, feature, loops, entry) -> None:
+    """Flip ``Reversed`` / ``LeftHanded`` of a built helix until its shape follows the MODEL's
+    convention (:func:`_helix_sense`), whatever the FreeCAD version does; a flip is reported
+    in the feature's ``warnings`` (0.20.2 and 1.0.0 need none)."""
+    flipped = set()
+    while obj.isValid():
+        sense = _helix_sense(obj, feature, loops)
+        if sense is None or (sense[0] and sense[1] is not False):
+            return
+        prop = "Reversed" if not sense[0] else "LeftHanded"
+        if prop in flipped:
+            return  # each once: the probe does not settle; the checks after judge the shape
+        flipped.add(prop)
+        setattr(obj, prop, not getattr(obj, prop))
+        _recompute(doc)
+        entry.setdefault("warnings", []).append(
+            f"helix built the other way; flipped {prop} to {getattr(obj, prop)}")
+
+
+def _set_helix(obj, sk, feature: dict) -> None:
+    """Set a PartDesign helix to the FEATURE's pitch, height and hand (module docstring).
+
+    Mode "pitch-height-angle": the designer's handles are Pitch and Height (Turns follows,
+    set here too so the property view agrees before a recompute); Angle 0 (a cylindrical
+    thread) and Growth 0. ``LeftHanded`` is the opposite of the feature's ``left_handed``:
+    the MODEL's angle turns from ``e_u`` towards the sketch normal, the mirror of FreeCAD's.
+    """
+    pitch, height = float(feature["pitch"]), float(feature["height"])
+    obj.ReferenceAxis = (sk, ["V_Axis"])
+    obj.Mode = "pitch-height-angle"
+    obj.Pitch = pitch
+    obj.Height = height
+    obj.Turns = height / pitch
+    obj.Angle = 0.0
+    for prop, value in (("Growth", 0.0), ("Outside", False), ("Midplane", False)):
+        if hasattr(obj, prop):
+            setattr(obj, prop, value)
+    obj.Reversed = False
+    obj.LeftHanded = not bool(feature.get("left_handed", False))
 
 
 def _sketch_state(sk) -> str:
@@ -680,6 +856,8 @@ def _part_tool(doc, feature, loops, entry):
         tool.LengthFwd = float(feature["length"])
         tool.LengthRev = 0.0
         tool.Symmetric = False
+    elif feature["type"] == "helix":
+        tool = _part_helix(doc, feature, loops, sk, entry)
     else:
         tool = doc.addObject("Part::Revolution", "Revolve")
         tool.Source = sk
@@ -694,11 +872,44 @@ def _part_tool(doc, feature, loops, entry):
     return sk, tool
 
 
+def _part_helix(doc, feature, loops, sk, entry):
+    """A ``Part::Sweep`` of the sketch along a ``Part::Helix`` (Frenet: the profile is carried
+    by the screw motion, as PartDesign's helix does); the spine goes in ``entry["aux"]``.
+
+    The spine starts in the sketch plane at the profile's inner point (radius and height),
+    its local frame x = ``e_u``, z = ``e_v``, so y = ``-e_w``: Part::Helix's right-handed
+    turns from ``e_u`` towards ``-e_w``, the mirror of the MODEL's angle, so ``left_handed``
+    False is ``LocalCoord`` "Left-handed" (as ``LeftHanded`` True in the Body).
+    """
+    origin, xdir, ydir, _ = geometry.plane_frame(feature["plane"])
+    outline = loop_outline(loops[0])
+    inner = _loop_inner_point(outline)
+    if inner is None:
+        inner = outline.mean(axis=0)
+    spine = doc.addObject("Part::Helix", "Helix")
+    entry["aux"] = [spine]
+    spine.Label = f"Helix {entry['name']}"
+    spine.Pitch = float(feature["pitch"])
+    spine.Height = float(feature["height"])
+    spine.Radius = float(inner[0])
+    spine.Angle = 0.0
+    if "New style" in spine.getEnumerationsOfProperty("Style"):
+        spine.Style = "New style"  # "Old style" is kept for old files only
+    spine.LocalCoord = "Right-handed" if feature.get("left_handed", False) else "Left-handed"
+    spine.Placement = geometry.frame_placement(origin + float(inner[1]) * ydir, xdir,
+                                               -np.cross(xdir, ydir), ydir)
+    tool = doc.addObject("Part::Sweep", "Sweep")
+    tool.Sections = [sk]
+    tool.Spine = (spine, [])
+    tool.Frenet = True
+    return tool
+
+
 def _part_feature(doc, feature, loops, entry, current, volume):
     """Build one feature as a Part tool and its boolean; return ``(current, volume)``."""
     role = feature["role"]
     sk, tool = _part_tool(doc, feature, loops, entry)
-    made = [tool, sk]
+    made = [tool, sk] + entry.get("aux", [])
     if current is None:
         if role == "cut":
             _remove(doc, made)
@@ -722,12 +933,12 @@ def _part_feature(doc, feature, loops, entry, current, volume):
         error = _result_error(result, volume, role, single=False)
     if error is None:
         entry.update(object=result, ok=True)
-        for obj in (sk, tool, current):
+        for obj in (sk, tool, current, *entry.get("aux", [])):
             if obj is not None and obj is not result:
                 obj.Visibility = False
         return result, _solid_volume(result.Shape)
     _remove(doc, made)
-    entry.update(sketch=None, tool=None, object=None, error=error)
+    entry.update(sketch=None, tool=None, aux=[], object=None, error=error)
     if current is not None:
         current.Visibility = True
     _recompute(doc)
@@ -743,8 +954,9 @@ def _build_part(doc, label, entries, on_feature=None):
         try:
             current, volume = _part_feature(doc, feature, loops, entry, current, volume)
         except Exception as exc:  # noqa: BLE001 - one feature failing must not stop the rest
-            _remove(doc, [entry.get("object"), entry.get("tool"), entry.get("sketch")])
-            entry.update(object=None, sketch=None, tool=None, ok=False,
+            _remove(doc, [entry.get("object"), entry.get("tool"), entry.get("sketch"),
+                          *entry.get("aux", [])])
+            entry.update(object=None, sketch=None, tool=None, aux=[], ok=False,
                          error=f"{type(exc).__name__}: {exc}")
             _recompute(doc)
         _notify(on_feature, "end", entry, feature)
@@ -817,6 +1029,7 @@ def build_model(doc, model: dict, mode: str = "body", name: str = "PcsPart",
                 pass
     for entry in features:
         entry.pop("tool", None)
+        entry.pop("aux", None)
     return {"bodies": bodies, "features": features, "shape": Part.Compound(solids)}
 
 
@@ -839,4 +1052,10 @@ def _prepare(feature, index: int, bid):
     if not loops:
         entry["error"] = "no valid loop" + (f" ({'; '.join(warnings)})" if warnings else "")
         return feature, entry, None
+    if feature["type"] == "helix":
+        try:
+            check_helix_profile(feature, loops)
+        except FeatureError as exc:
+            entry["error"] = str(exc)
+            return feature, entry, None
     return feature, entry, loops
