@@ -22,13 +22,14 @@ are made ``Reversed`` and every extruded feature's added/removed shape is checke
 the ``+normal`` side (flipped otherwise, whatever the FreeCAD version does).
 
 A helix (``pitch``, ``height``, ``left_handed``) uses the revolve's sketch frame: ``e_u`` =
-xdir (radius), ``e_v`` = normal x xdir (the axis, the sketch's V axis), ``e_w`` = e_u x e_v
-(= the normal). A point at angle ``theta`` is ``u cos(theta) e_u + u sin(theta) e_w + v e_v``;
-``left_handed`` False means the thread advances ``+pitch * theta / 2 pi`` along ``+v``, and it
-runs ``height`` along ``+v`` from the profile. Seen as a screw that is a *left-hand* thread
-(``(e_u, e_w, e_v)`` is a left-handed frame), so it is FreeCAD's ``LeftHanded = True``
-(measured on 0.20.2 and 1.0.0 alike); the added shape is checked against the convention
-after the recompute and ``LeftHanded`` / ``Reversed`` flipped if a version disagrees.
+xdir (radius), ``e_v`` = normal x xdir (the axis, the sketch's V axis), ``e_w`` = e_v x e_u
+(= minus the normal). A point at angle ``theta`` is ``u cos(theta) e_u + u sin(theta) e_w +
+v e_v``: ``theta`` turns counter-clockwise about ``+v``. ``left_handed`` False (a right-hand
+thread, the right-hand rule) means the thread advances ``+pitch * theta / 2 pi`` along
+``+v``, True ``-pitch * theta / 2 pi``; it runs ``height`` along ``+v`` from the profile. That
+is FreeCAD's ``LeftHanded`` as it is (measured on 0.20.2 and 1.0.0 alike); the added shape is
+checked against the convention after the recompute and ``LeftHanded`` / ``Reversed`` flipped
+if a version disagrees.
 
 Nothing crashes and nothing fails silently: every loop is checked before OCC sees it (at
 least 3 distinct points, an area, no self-intersection, not crossing or repeating another loop
@@ -312,9 +313,10 @@ def check_helix_profile(feature: dict, loops: list[dict]) -> None:
 
 def helix_point(plane: dict, u: float, theta: float, v: float) -> np.ndarray:
     """The model point at radius ``u``, angle ``theta`` (radians), height ``v`` of a helix's
-    frame (see the module's docstring: ``theta`` turns from ``e_u`` towards ``e_w``)."""
+    frame (see the module's docstring: ``theta`` turns from ``e_u`` towards ``e_w`` = ``e_v x
+    e_u``, counter-clockwise about ``+v``)."""
     origin, xdir, ydir, _ = geometry.plane_frame(plane)
-    ew = np.cross(xdir, ydir)
+    ew = np.cross(ydir, xdir)
     return origin + u * math.cos(theta) * xdir + u * math.sin(theta) * ew + v * ydir
 
 
@@ -667,8 +669,8 @@ def _set_helix(obj, sk, feature: dict) -> None:
 
     Mode "pitch-height-angle": the designer's handles are Pitch and Height (Turns follows,
     set here too so the property view agrees before a recompute); Angle 0 (a cylindrical
-    thread) and Growth 0. ``LeftHanded`` is the opposite of the feature's ``left_handed``:
-    the MODEL's angle turns from ``e_u`` towards the sketch normal, the mirror of FreeCAD's.
+    thread) and Growth 0. ``LeftHanded`` is the feature's ``left_handed``: both are the
+    physical hand.
     """
     pitch, height = float(feature["pitch"]), float(feature["height"])
     obj.ReferenceAxis = (sk, ["V_Axis"])
@@ -681,7 +683,7 @@ def _set_helix(obj, sk, feature: dict) -> None:
         if hasattr(obj, prop):
             setattr(obj, prop, value)
     obj.Reversed = False
-    obj.LeftHanded = not bool(feature.get("left_handed", False))
+    obj.LeftHanded = bool(feature.get("left_handed", False))
 
 
 def _sketch_state(sk) -> str:
@@ -877,9 +879,9 @@ def _part_helix(doc, feature, loops, sk, entry):
     by the screw motion, as PartDesign's helix does); the spine goes in ``entry["aux"]``.
 
     The spine starts in the sketch plane at the profile's inner point (radius and height),
-    its local frame x = ``e_u``, z = ``e_v``, so y = ``-e_w``: Part::Helix's right-handed
-    turns from ``e_u`` towards ``-e_w``, the mirror of the MODEL's angle, so ``left_handed``
-    False is ``LocalCoord`` "Left-handed" (as ``LeftHanded`` True in the Body).
+    its local frame x = ``e_u``, z = ``e_v``, so y = ``e_w``: Part::Helix's right-handed
+    turns from ``e_u`` towards ``e_w`` as the MODEL's angle does, so ``left_handed`` False is
+    ``LocalCoord`` "Right-handed".
     """
     origin, xdir, ydir, _ = geometry.plane_frame(feature["plane"])
     outline = loop_outline(loops[0])
@@ -895,9 +897,9 @@ def _part_helix(doc, feature, loops, sk, entry):
     spine.Angle = 0.0
     if "New style" in spine.getEnumerationsOfProperty("Style"):
         spine.Style = "New style"  # "Old style" is kept for old files only
-    spine.LocalCoord = "Right-handed" if feature.get("left_handed", False) else "Left-handed"
+    spine.LocalCoord = "Left-handed" if feature.get("left_handed", False) else "Right-handed"
     spine.Placement = geometry.frame_placement(origin + float(inner[1]) * ydir, xdir,
-                                               -np.cross(xdir, ydir), ydir)
+                                               np.cross(ydir, xdir), ydir)
     tool = doc.addObject("Part::Sweep", "Sweep")
     tool.Sections = [sk]
     tool.Spine = (spine, [])

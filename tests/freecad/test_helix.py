@@ -5,8 +5,9 @@ core of radius 3 along the sketch's v axis, 20 long, then a triangular tooth (u 
 1 wide along v) screwed round it with pitch 1.5 over a height of 15 (10 turns).
 
 The convention is checked here with its own frame, not body.py's: ``e_u`` = xdir, ``e_v`` =
-normal x xdir, ``e_w`` = e_u x e_v; the point at angle ``theta`` is ``u cos(theta) e_u + u
-sin(theta) e_w + v e_v``, and ``left_handed`` False means the thread advances ``+pitch *
+normal x xdir, ``e_w`` = e_v x e_u (counter-clockwise about +v); the point at angle ``theta``
+is ``u cos(theta) e_u + u sin(theta) e_w + v e_v``, and ``left_handed`` False (a right-hand
+thread) means the thread advances ``+pitch *
 theta / 2 pi`` along ``+v``. Volumes are Pappus's: a profile in a meridian plane screwed
 round the axis sweeps (area x 2 pi x centroid radius) per turn, whatever the pitch; the part
 of the tooth inside the core adds nothing.
@@ -35,7 +36,7 @@ TURNED = {"origin": [5.0, -7.0, 11.0], "normal": _N.tolist(),
 def frame(plane):
     eu = np.asarray(plane["xdir"], float)
     ev = np.cross(np.asarray(plane["normal"], float), eu)
-    return np.asarray(plane["origin"], float), eu, ev, np.cross(eu, ev)
+    return np.asarray(plane["origin"], float), eu, ev, np.cross(ev, eu)
 
 
 def point(plane, u, theta_deg, v):
@@ -178,13 +179,13 @@ class TestAdditiveHelix(HelixCase):
 
     def test_right_handed_thread(self):
         obj = self.check_thread(STANDARD, left=False)
-        # the MODEL's angle turns from e_u towards the normal: FreeCAD's mirror
-        self.assertTrue(obj.LeftHanded)
+        # the MODEL's hand is the physical one, as FreeCAD's
+        self.assertFalse(obj.LeftHanded)
         self.assertFalse(obj.Reversed)
 
     def test_left_handed_thread(self):
         obj = self.check_thread(STANDARD, left=True)
-        self.assertFalse(obj.LeftHanded)
+        self.assertTrue(obj.LeftHanded)
 
     def test_turned_and_moved_plane(self):
         for left in (False, True):
@@ -278,7 +279,7 @@ class TestSubtractiveHelix(HelixCase):
                 self.assertTrue(all(f["ok"] for f in feats), feats)
                 obj = feats[1]["object"]
                 self.assertEqual(obj.TypeId, "PartDesign::SubtractiveHelix")
-                self.assertEqual(obj.LeftHanded, not left)
+                self.assertEqual(obj.LeftHanded, left)
                 removed = pappus(clip(TOOTH, u_max=r), HEIGHT / PITCH)
                 v = self.volume(out["bodies"][0].Shape)
                 self.assertNear(math.pi * r * r * CORE_L - v, removed, 0.01, "groove")
