@@ -936,8 +936,35 @@ def _evaluate(sequence, cands, occ, n):
     return state
 
 
-def select_features(cands, occ, params: ComposeParams):
-    """Greedy forward + backward selection; returns [(candidate index, role, gain)], IoU."""
+def _feature_costs(v, f, groups, params: ComposeParams) -> list[float]:
+    """The parsimony cost of a feature in each body: ``feature_cost``, times
+    ``sqrt(largest body's volume / this one's)`` up to :data:`SMALL_BODY_COST` times.
+
+    A feature's gain is measured within its body; in a body a thousandth of the part (one of
+    counter.unitsmm's screws) a 1 % correction is 1e-5 of the part, and its thin side Pads of
+    150-edge outlines cost 6-10 s of OCC each on the threaded screw for nothing a designer
+    would keep. The first feature of a body always passes (its gain is most of the body).
+    """
+    vols = []
+    for shells in groups:
+        tri = v[f[np.concatenate(shells)]]
+        vols.append(abs(float(np.einsum("ij,ij->i", tri[:, 0],
+                                        np.cross(tri[:, 1], tri[:, 2])).sum())) / 6.0)
+    top = max(vols) if vols else 0.0
+    return [params.feature_cost * float(np.clip(np.sqrt(top / vb) if vb > 0 else 1.0, 1.0,
+                                                SMALL_BODY_COST)) for vb in vols]
+
+
+#: Most a small body's feature cost is raised (:func:`_feature_costs`).
+SMALL_BODY_COST = 10.0
+
+
+def select_features(cands, occ, params: ComposeParams, cost: float | None = None):
+    """Greedy forward + backward selection; returns [(candidate index, role, gain)], IoU.
+
+    ``cost``: the parsimony cost a feature must gain (default ``params.feature_cost``).
+    """
+    cost = params.feature_cost if cost is None else float(cost)
     n = len(occ)
     state = np.zeros(n, dtype=bool)
     m_total = int(occ.sum())
@@ -963,7 +990,7 @@ def select_features(cands, occ, params: ComposeParams):
             gain = (ni / nu if nu else 1.0) - cur
             if best is None or gain > best[0]:
                 best = (gain, ci, ni, nu)
-        if best is None or best[0] <= params.feature_cost:
+        if best is None or best[0] <= cost:
             break
         gain, ci, inter, union = best
         c = cands[ci]
@@ -980,7 +1007,7 @@ def select_features(cands, occ, params: ComposeParams):
             if not rest or cands[rest[0][0]].role != "add":
                 continue
             without = occupancy.iou(_evaluate(rest, cands, occ, n), occ)
-            if full - without < params.feature_cost:
+            if full - without < cost:
                 seq.pop(k)
                 changed = True
                 break
@@ -1075,6 +1102,7 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
     bodies_out = []
     fid = 0
     total_inter, total_union = 0, 0
+    costs = _feature_costs(v, f, groups, params)
     for bi, shells in enumerate(groups):
         check()
         body_key = ("body", bi)
@@ -1112,7 +1140,7 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
                     cache[dir_key] = (D, own)
             dir_objs.append(D)
             cands += own
-        seq, score, state = select_features(cands, body.occ, params)
+        seq, score, state = select_features(cands, body.occ, params, costs[bi])
         if residual is not None:
             residual.append(body.points[state != body.occ])
         memo = cache.setdefault("loops", {}) if cache is not None else None

@@ -483,3 +483,19 @@ def test_a_turned_part_keeps_its_meridian_profile():
     body, D, p = _z_direction(v, f)
     assert [c.source.split(" about")[0] for c in D.revolve_candidates(p)] == [
         "concentric circles"]
+
+
+def test_a_small_body_pays_more_for_a_feature():
+    big = trimesh.creation.box((100, 100, 10))
+    mid = trimesh.creation.box((50, 50, 10)).apply_translation((200, 0, 0))
+    tiny = trimesh.creation.box((8, 8, 10)).apply_translation((400, 0, 0))
+    m = trimesh.util.concatenate([big, mid, tiny])
+    v, f = compose.prepare_for_compose(np.asarray(m.vertices), np.asarray(m.faces))
+    p = compose.ComposeParams()
+    groups = compose.group_bodies(v, f, compose.face_components(f, len(v)), p.min_body_share)
+    vols = [abs(trimesh.Trimesh(v, f[np.concatenate(g)]).volume) for g in groups]
+    costs = dict(zip(np.round(vols).astype(int), compose._feature_costs(v, f, groups, p)))
+    # sqrt of the volume ratio: 1 for the largest, 2 for a quarter of it, at most 10
+    assert_allclose(costs[100000], p.feature_cost)
+    assert_allclose(costs[25000], 2 * p.feature_cost)
+    assert_allclose(costs[640], compose.SMALL_BODY_COST * p.feature_cost)  # 12.5x: clipped
