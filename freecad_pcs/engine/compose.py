@@ -347,6 +347,9 @@ def simplify_loop(p, tol: float) -> np.ndarray:
 
 #: Meridian half-planes a revolution candidate tries (every 360 / MERIDIANS degrees).
 MERIDIANS = 6
+#: Meridians whose grid regions overlap the typical one's by this IoU are alike; the largest
+#: of them is the profile (see ``revolve_candidates``).
+MERIDIAN_LIKE = 0.94
 #: Mean offset of the section circles' centres from the axis, in radii, from which they
 #: orbit it (a thread: the counter's screws 0.16, a CAD shaft's 1e-4) and the majority
 #: profile is offered beside the meridian's.
@@ -630,7 +633,8 @@ class _Direction:
         r = np.linalg.norm(rel - z[:, None] * self.d, axis=1)
         rz_pts = np.stack([r, z], axis=1)
         # meridians: half-planes about the axis every 60 degrees and the one through the
-        # vertex farthest from it; the profile of largest area wins. On a CAD tessellation
+        # vertex farthest from it; the profile of largest area wins among those like the
+        # typical one (below). On a CAD tessellation
         # the vertices lie on the part and its chords inside, so the meridian through them is
         # the designed profile (a 10-sided 6 mm shaft: r = 6.000 there, 5.96 at 60 degrees),
         # and a meridian through a bolt hole or a slot loses area. (The grid's agreement
@@ -640,7 +644,7 @@ class _Direction:
             axis=1))] - axis_point
         thetas = [np.pi * k / (MERIDIANS // 2) for k in range(MERIDIANS // 2)]
         thetas.append(float(np.arctan2(far @ self.e2, far @ self.e1)))
-        best = None
+        tried = []
         for th in thetas:
             e1 = np.cos(th) * self.e1 + np.sin(th) * self.e2
             e2 = -np.sin(th) * self.e1 + np.cos(th) * self.e2
@@ -659,13 +663,25 @@ class _Direction:
                 hi = np.array([rz[:, 0].max(), self.tmax])
                 pad = 0.02 * (hi - lo).max()
                 ras = Raster.frame(lo - pad, hi + pad, params.raster_cells).filled(half)
-                area = ras.area
-                if best is None or area > best[0] * (1 + 1e-6):
-                    best = (area, half, ras)
-        if best is None:
+                idx = np.flatnonzero(ras.contains(rz_pts))
+                tried.append((ras.area, half, ras, idx))
+        if not tried:
             return []
-        _, half, ras = best
-        idx = np.flatnonzero(ras.contains(rz_pts))
+        # the typical meridian (the one most like the others, on the grid; ties: the larger),
+        # then the largest of those like it: a meridian through a boss, a lug or a hole is
+        # unlike the others (the tee's boss: 0.72; a flange's bolt hole: 0.87) and the ones
+        # through a tessellation's vertices are like the ones between them (a 10-sided shaft:
+        # 0.95) but larger
+        n_t = len(tried)
+        like = np.eye(n_t)
+        for a in range(n_t):
+            for b in range(a + 1, n_t):
+                ia, ib = tried[a][3], tried[b][3]
+                inter = len(np.intersect1d(ia, ib, assume_unique=True))
+                like[a, b] = like[b, a] = inter / max(len(ia) + len(ib) - inter, 1)
+        typical = max(range(n_t), key=lambda k: (round(float(like[k].sum()), 9), tried[k][0]))
+        fair = [tried[k] for k in range(n_t) if like[typical, k] >= MERIDIAN_LIKE]
+        _, half, ras, idx = max(fair, key=lambda t: t[0])
         cand = Candidate("revolve", "add", "revolution", self.index, self.tmin, self.tmax, half,
                          ras, idx, f"concentric circles about an axis from {self.evidence}")
         cand.axis_point = axis_point

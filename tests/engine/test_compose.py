@@ -499,3 +499,21 @@ def test_a_small_body_pays_more_for_a_feature():
     assert_allclose(costs[100000], p.feature_cost)
     assert_allclose(costs[25000], 2 * p.feature_cost)
     assert_allclose(costs[640], compose.SMALL_BODY_COST * p.feature_cost)  # 12.5x: clipped
+
+
+def test_a_boss_on_a_shaft_is_not_in_its_meridian():
+    # the tee: a cylinder along x with a boss up z; a meridian through the boss made the
+    # cylinder's revolution a disc three times its volume (and agreed better on the grid
+    # than the cylinder's own profile, which leaves the boss out)
+    from freecad_pcs.engine.samples import make_sample
+
+    s = make_sample("tee")
+    v, f = compose.prepare_for_compose(np.asarray(s.mesh.vertices), np.asarray(s.mesh.faces))
+    p = compose.ComposeParams()
+    body = compose._Body(v, f, compose.group_bodies(v, f, compose.face_components(f, len(v)),
+                                                    p.min_body_share)[0], p)
+    D = compose._Direction(0, np.array([1.0, 0, 0]), body, p, "x")
+    D.build_layers()
+    (rev,) = D.revolve_candidates(p)
+    r = np.vstack(rev.loops2d)[:, 0]
+    assert_allclose(r.max(), 10.0, rtol=0.01)  # the shaft's radius, not the boss's height
