@@ -314,3 +314,49 @@ class TestAgreement(ModelTestCase):
         process_events()
         self.assertFalse([o for o in self.doc.Objects if "PcsSourceFaces" in o.PropertiesList
                           or "DeviationRMS" in o.PropertiesList])
+
+
+class TestThread(GuiDocumentTestCase):
+    """A threaded shank analysed and built from the GUI: its Body holds a Helix thread."""
+
+    def test_a_screw_is_built_with_its_helix(self):
+        import manifold3d as mf
+        import Mesh
+        import numpy as np
+
+        from freecad_pcs.gui.task_analyze import AnalyzePanel
+        from freecad_pcs.gui.task_build import COL_FEATURE, open_build
+
+        # a crude single-start thread: a circle 0.6 off the axis twisted ten turns over 20
+        # (pitch 2, right-handed) under a round head (as the engine's compose tests make it)
+        circle = mf.CrossSection.circle(3.0, 48).translate([0.6, 0.0])
+        shank = mf.Manifold.extrude(circle, 20.0, 320, 360.0 * 10)
+        head = mf.Manifold.cylinder(3.0, 5.0, 5.0, 48).translate([0, 0, 20.0])
+        m = (shank + head).to_mesh()
+        v = np.asarray(m.vert_properties)[:, :3].astype(float)
+        tri = v[np.asarray(m.tri_verts)]
+        mesh_obj = self.doc.addObject("Mesh::Feature", "Screw")
+        mesh_obj.Mesh = Mesh.Mesh([[tuple(p) for p in t] for t in tri])
+        self.doc.recompute()
+        panel = AnalyzePanel(mesh_obj)
+        panel.set_values(seeds=300)
+        analysis = panel.run(sync=True)
+        self.assertIsNotNone(analysis, panel.error)
+        names = [f["name"] for f in model.model_features(analysis)]
+        self.assertEqual(names[:2], ["Revolution body", "Helix thread"], names)
+        build = open_build(analysis)
+        self.assertIsNotNone(build)
+        process_events()
+        rows = [build.table.item(r, COL_FEATURE).text() for r in range(build.table.rowCount())]
+        self.assertIn("Helix thread", rows)
+        click_task_button("Ok")
+        self.assertFalse(FreeCADGui.Control.activeDialog())
+        (body,) = [o for o in self.doc.Objects if o.TypeId == "PartDesign::Body"]
+        (helix,) = [o for o in body.Group if o.TypeId == "PartDesign::AdditiveHelix"]
+        self.assertEqual(helix.Label, "Helix thread")
+        self.assertEqual(float(helix.Pitch), 2.0)
+        self.assertFalse(helix.LeftHanded)
+        self.assertTrue(body.Shape.isValid())
+        self.assertEqual(len(body.Shape.Solids), 1)
+        self.assertAlmostEqual(body.Shape.Volume / abs(mesh_obj.Mesh.Volume), 1.0, delta=0.08)
+        save_view(self.doc, "build_helix.png")
