@@ -589,8 +589,9 @@ class _Direction:
 
     def revolve_candidates(self, params: ComposeParams) -> list[Candidate]:
         """Revolutions about an axis along this direction, if the loops are concentric circles:
-        the largest of seven meridians' profiles, and, where the sections' circles orbit the
-        axis (a thread), the majority profile (:meth:`_majority_revolve`).
+        the largest meridian alike to the typical one of eight (see the comment below), and,
+        where the circles orbit the axis (a thread), the majority profile
+        (:meth:`_majority_revolve`) and the threaded revolution (:meth:`_thread_candidate`).
 
         The axis goes through the centre of the best-fitting circles (each layer loop's circle
         fit weighted by its perimeter times thickness over its relative residual). A loop counts
