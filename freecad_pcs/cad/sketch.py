@@ -922,13 +922,12 @@ SYMMETRY_TOLERANCE = 1e-7
 def _symmetries(plan: _Plan, size: float) -> None:
     """``Symmetric`` constraints (added to ``plan.dims``) for the plan's points that mirror
     each other about the sketch's V or H axis: the outline a designer centres on an axis (a
-    trapezoid, a flange's profile) stays centred when a corner moves, and one constraint
-    replaces two coordinates. Not for rectangles (their Width / Height and sides already say
-    it) nor outlines with points mirrored only about the origin (see below). A pair about an
-    axis that are the two ends of one line perpendicular to it
-    make that line's ``Horizontal`` / ``Vertical`` redundant: it goes, as the Sketcher drops
-    it when a designer adds the symmetry. The solver drops what else is redundant (the second
-    diagonal of a rectangle).
+    trapezoid, a slot's or a polygon's outline) stays centred when a corner moves, and one
+    constraint replaces two coordinates. Not for rectangles (their Width / Height and sides
+    already say it) nor outlines with points mirrored only about the origin (below). A pair
+    about an axis that are the two ends of one line perpendicular to it make that line's
+    ``Horizontal`` / ``Vertical`` redundant: it goes, as the Sketcher drops it when a designer
+    adds the symmetry. The solver drops what else is redundant.
     """
     pts = []
     n = len(plan.points)
@@ -942,7 +941,7 @@ def _symmetries(plan: _Plan, size: float) -> None:
         return
     xy = np.array([p[2] for p in pts])
     tol = SYMMETRY_TOLERANCE * size
-    about_origin, about_axis = [], []
+    about_origin, about_axis = False, []
     for a in range(len(pts)):
         for b in range(a + 1, len(pts)):
             pa, pb = xy[a], xy[b]
@@ -954,7 +953,7 @@ def _symmetries(plan: _Plan, size: float) -> None:
             elif abs(pa[1] + pb[1]) <= tol and abs(pa[0] - pb[0]) <= tol and abs(pa[1]) > tol:
                 about_axis.append(((None, "Symmetric", ga, qa, gb, qb, -1), "Vertical"))
             elif np.abs(pa + pb).max() <= tol and np.abs(pa).max() > tol:
-                about_origin.append((None, "Symmetric", ga, qa, gb, qb, -1, 1))
+                about_origin = True
     if about_origin or plan.name == "rectangle":
         # about the origin (a centred rectangle's diagonals) the solver kept coordinates
         # beside the symmetries that then fought a changed Width: left to the coordinates

@@ -278,7 +278,7 @@ class Candidate:
     # a cut that opens into air at its top (t1) only: the sketch goes on that face, into it
     opens_top: bool = False
     face_t: float | None = None
-    # a threaded revolution's helix: {"loops2d", "pitch", "height", "left_handed", "crisp"}
+    # a threaded revolution's helix: {"loops2d", "pitch", "height", "left_handed"}
     helix: dict | None = None
 
 
@@ -691,12 +691,12 @@ class _Direction:
         orbit = float(np.average(np.linalg.norm(cs[near] - c, axis=1) / rs[near],
                                  weights=ws[near]))
         if orbit >= ORBIT:
-            self._share = None
-            major = self._majority_revolve(axis_point, r, z, half, params)
+            share = self._axial_share(r, z, half)
+            major = self._majority_revolve(axis_point, r, z, share)
             if major is not None and \
                     self._wrong_cells(major, cand) < 0.85 * self._wrong_cells(cand, major):
                 out.append(major)
-                thread = self._thread_candidate(axis_point, r, z, params)
+                thread = self._thread_candidate(axis_point, r, z, share, params)
                 if thread is not None:
                     out.append(thread)
         return out
@@ -708,21 +708,11 @@ class _Direction:
         mine = np.isin(both, cand.idx, assume_unique=True)
         return int(np.count_nonzero(mine != occ[both]))
 
-    def _majority_revolve(self, axis_point, r, z, half, params) -> Candidate | None:
-        """The revolution whose profile holds the (radius, height) cells that are inside the
-        mesh over at least half of the turn (None when that is the meridian's profile). The
-        caller offers it only for sections that orbit the axis and where it gets clearly fewer
-        grid cells wrong than the meridian's (by 15 %): on a turned part the meridian is exact
-        and its sketch is lines and arcs, while this one is a grid-cell contour, simplified,
-        and agrees better with a coarse tessellation's facets than with the part.
-
-        One meridian is the profile of a turned part, but not of a thread or a knurl (its
-        teeth are rings in the revolved solid, half of them where the mesh has none: a screw
-        agreed at 0.79) nor of a noisy scan. Counting every grid cell by its radius and height
-        gives the solid of revolution that agrees best with the mesh, a designer's plain
-        shank for a threaded one. Cells of about the grid's size, so that each ring holds
-        grid points (the ones at the axis hold a few).
-        """
+    def _axial_share(self, r, z, half) -> tuple[Raster, np.ndarray, np.ndarray]:
+        """``(frame, count, share)``: the body's grid points binned by (radius, height) in
+        cells of about the grid's size (so that each ring holds grid points; the ones at the
+        axis hold a few), and the share of each cell inside the mesh; a cell without points
+        takes the meridian's value (``half``)."""
         occ = self.body.occ
         h = float(np.min(self.body.grid.step))
         pad = 2 * h
@@ -736,12 +726,24 @@ class _Direction:
         flat = i[ok] * nv + j[ok]
         cnt = np.bincount(flat, minlength=nu * nv).reshape(nu, nv)
         ins = np.bincount(flat, weights=occ[ok], minlength=nu * nv).reshape(nu, nv)
-        meridian = frame.filled(half).mask
-        mask = np.where(cnt > 0, 2 * ins >= cnt, meridian)
-        if np.array_equal(mask, meridian):
-            return None
-        share = np.where(cnt > 0, ins / np.maximum(cnt, 1), meridian.astype(np.float64))
-        self._share = (frame, cnt, share)
+        meridian = frame.filled(half).mask.astype(np.float64)
+        return frame, cnt, np.where(cnt > 0, ins / np.maximum(cnt, 1), meridian)
+
+    def _majority_revolve(self, axis_point, r, z, share) -> Candidate | None:
+        """The revolution whose profile holds the (radius, height) cells that are inside the
+        mesh over at least half of the turn (None when there is no such cell). The caller
+        offers it only for sections that orbit the axis and where it gets clearly fewer
+        grid cells wrong than the meridian's (by 15 %): on a turned part the meridian is exact
+        and its sketch is lines and arcs, while this one is a grid-cell contour, simplified,
+        and agrees better with a coarse tessellation's facets than with the part.
+
+        One meridian is the profile of a turned part, but not of a thread or a knurl (its
+        teeth are rings in the revolved solid, half of them where the mesh has none: a screw
+        agreed at 0.79) nor of a noisy scan. Counting every grid cell by its radius and height
+        (:meth:`_axial_share`) gives the solid of revolution that agrees best with the mesh, a
+        designer's plain shank for a threaded one.
+        """
+        frame, _, share = share
         loops = _profile_loops(share, frame)
         if not loops:
             return None
@@ -753,7 +755,7 @@ class _Direction:
         cand.axis_point = axis_point
         return cand
 
-    def _thread_candidate(self, axis_point, r, z, params) -> Candidate | None:
+    def _thread_candidate(self, axis_point, r, z, share, params) -> Candidate | None:
         """A threaded revolution: a core (the majority profile without the thread) and a helix
         of the thread's tooth, as one candidate; None where no pitch makes the sections crisp.
 
@@ -766,11 +768,11 @@ class _Direction:
         crisp), refined to 0.01 %. The tooth is the 1/2 level of the unwound shares over one
         period less a tenth (a tooth as wide as the pitch would meet itself), reaching two
         cells into the core so the helix and the core overlap.
-        Angles are measured from the sketch's u axis (``e1``) towards its normal (``-e2``).
+        Angles are measured from the sketch's u axis (``e1``) towards its normal (``-e2``),
+        clockwise about ``+d``; the builder's run counter-clockwise, hence ``left_handed`` is
+        ``sign > 0`` below. ``share``: :meth:`_axial_share`.
         """
-        if getattr(self, "_share", None) is None:
-            return None
-        frame, cnt, share = self._share
+        frame, cnt, share = share
         hr, hz = float(frame.step[0]), float(frame.step[1])
         partial = (cnt > 0) & (share > 0.15) & (share < 0.85)
         # the thread's band of radii: the rows partly inside over the most heights; its
@@ -813,7 +815,7 @@ class _Direction:
             n = np.bincount(flat, weights=os_, minlength=nr * nw)
             sh = n / np.maximum(c, 1)
             crisp = float(np.sum(c * (2 * sh - 1) ** 2) / max(c.sum(), 1))
-            return crisp, sh.reshape(nr, nw), c.reshape(nr, nw), nw
+            return crisp, sh.reshape(nr, nw), nw
 
         span = z_b - z_a
         lo_p, hi_p = 3 * hz, 0.5 * span
@@ -826,14 +828,14 @@ class _Direction:
         best = float(scores.max())
         if best < 0.6 or best < base + 0.25:
             return None
-        k_s, k_p = np.argwhere(scores >= 0.95 * best)[np.argmin(
-            trial[np.argwhere(scores >= 0.95 * best)[:, 1]])]
+        crisp_enough = np.argwhere(scores >= 0.95 * best)  # (hand, pitch index) pairs
+        k_s, k_p = crisp_enough[np.argmin(crisp_enough[:, 1])]  # the smallest such pitch
         sign = 1.0 if k_s == 0 else -1.0
         pitch = float(trial[k_p])
-        for rel, step in ((0.02, 0.001), (0.001, 0.0001)):
-            fine = pitch * (1 + np.arange(-rel, rel + step / 2, step))
+        for span_rel, step in ((0.02, 0.001), (0.001, 0.0001)):
+            fine = pitch * (1 + np.arange(-span_rel, span_rel + step / 2, step))
             pitch = float(fine[np.argmax([unwound(p, sign)[0] for p in fine])])
-        crisp, sh, c, nw = unwound(pitch, sign)
+        _, sh, nw = unwound(pitch, sign)
         # the tooth in the middle of the period, a tenth of it left empty
         profile = sh[2:].sum(axis=0)
         kern = np.ones(3) / 3
@@ -860,7 +862,7 @@ class _Direction:
             return None
         # the core: the majority profile with the thread zone's partial cells taken out
         core_share = share.copy()
-        core_share[i_in:, j0:j1] = np.minimum(core_share[i_in:, j0:j1], 0.0)
+        core_share[i_in:, j0:j1] = 0.0
         core = _profile_loops(core_share, frame)
         if not core:
             return None
@@ -883,7 +885,7 @@ class _Direction:
         # ``sign`` > 0: z grows with theta, measured from e1 towards -e2, i.e. clockwise
         # about +d: a left-handed thread (right-handed: counter-clockwise, the right-hand rule)
         cand.helix = {"loops2d": [tooth], "pitch": pitch, "height": height,
-                      "left_handed": bool(sign > 0), "crisp": crisp}
+                      "left_handed": bool(sign > 0)}
         return cand
 
 
