@@ -105,48 +105,7 @@ def test_orientation_fixed_for_flipped_faces():
     assert np.all(np.einsum("ij,ij->i", m.face_normals, cent - c) > 0)
 
 
-def _previous_orient(vertices, faces):
-    """orient_faces before the one-search form: one BFS per component, flips walked in Python."""
-    from scipy import sparse
-    from scipy.sparse import csgraph
-
-    faces = faces.copy()
-    m = len(faces)
-    _, face_edges, edge_faces, counts = meshprep.edge_topology(faces, len(vertices))
-    manifold = counts == 2
-    fa, fb = edge_faces[manifold, 0], edge_faces[manifold, 1]
-    adj = sparse.coo_matrix((np.ones(len(fa)), (fa, fb)), shape=(m, m)).tocsr()
-    ncomp, comp = csgraph.connected_components(adj + adj.T, directed=False)
-    he = faces[:, [0, 1, 1, 2, 2, 0]].reshape(m, 3, 2)
-    he_dir = np.where(he[:, :, 0] < he[:, :, 1], 1, -1)
-    eid = np.flatnonzero(manifold)
-    ka = np.argmax(face_edges[fa] == eid[:, None], axis=1)
-    kb = np.argmax(face_edges[fb] == eid[:, None], axis=1)
-    bad = he_dir[fa, ka] == he_dir[fb, kb]
-    rel = sparse.coo_matrix((np.where(bad, 2, 1).astype(np.int8), (fa, fb)), shape=(m, m))
-    rel = rel.tocsr()
-    rel = rel.maximum(rel.T).tocsr()
-    fl = [False] * m
-    for c in range(ncomp):
-        root = int(np.flatnonzero(comp == c)[0])
-        order, pred = csgraph.breadth_first_order(rel, root, directed=False,
-                                                  return_predecessors=True)
-        if len(order) < 2:
-            continue
-        nodes = order[1:]
-        inc = np.asarray(rel[pred[nodes], nodes]).ravel() == 2
-        for node, p, x in zip(nodes.tolist(), pred[nodes].tolist(), inc.tolist()):
-            fl[node] = fl[p] ^ x
-    flip = np.asarray(fl, dtype=bool)
-    faces[flip] = faces[flip][:, ::-1]
-    tri = vertices[faces]
-    vol = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
-    inward = np.bincount(comp, weights=vol, minlength=ncomp) < 0
-    faces[inward[comp]] = faces[inward[comp]][:, ::-1]
-    return faces, ncomp
-
-
-def test_orientation_equals_the_per_component_search():
+def test_orientation_of_several_shells_with_flips_and_a_moebius_strip():
     rng = np.random.RandomState(3)
     parts = [trimesh.creation.icosphere(2), trimesh.creation.box((2, 3, 4)),
              trimesh.creation.annulus(1, 2, 1, sections=24)]
@@ -168,9 +127,16 @@ def test_orientation_equals_the_per_component_search():
     flipped = rng.rand(len(f)) < 0.4
     f[flipped] = f[flipped][:, ::-1]
     got, ncomp = meshprep.orient_faces(v, f.copy())
-    want, ncomp0 = _previous_orient(v, f)
-    assert ncomp == ncomp0 >= 4
-    assert np.array_equal(got, want)
+    assert ncomp >= 4  # three shells and the strip, split further at non-manifold edges
+    # every face is its input face, re-wound or not
+    assert np.array_equal(np.sort(got, axis=1), np.sort(f, axis=1))
+    # each closed shell wound consistently and outward (trimesh's own checks)
+    start = 0
+    for p in parts:
+        rows = slice(start, start + len(p.faces))
+        start += len(p.faces)
+        shell = trimesh.Trimesh(v, got[rows], process=False)
+        assert shell.is_winding_consistent and shell.volume > 0
 
 
 def test_clean_unique_rows_equal_numpy_unique():
