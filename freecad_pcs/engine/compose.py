@@ -74,6 +74,9 @@ class ComposeParams:
     #: this fraction of a grid cell: finer than the agreement can see, and each edge is a face
     #: of the solid (the rocker arm's 200-400 point loops cost about 4 s of OCC per Pad).
     free_simplify: float = 0.25
+    #: The PCS sets of kind sweep, loft, helical and partial revolve are candidates too
+    #: (:mod:`setcands`): a bent tube is one Pipe, not a stack of Pads.
+    set_features: bool = True
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -280,6 +283,8 @@ class Candidate:
     face_t: float | None = None
     # a threaded revolution's helix: {"loops2d", "pitch", "height", "left_handed"}
     helix: dict | None = None
+    # kind "set": a PCS set's solid, the FEATURE geometry (:func:`setcands.set_solids`)
+    sweep: dict | None = None
 
 
 def _nesting(loops2d) -> list[int]:
@@ -1159,6 +1164,14 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
                     cache[dir_key] = (D, own)
             dir_objs.append(D)
             cands += own
+        set_key = ("sets", bi)
+        if cache is not None and set_key in cache:
+            own = cache[set_key]
+        else:
+            own = _set_candidates(body, sets) if params.set_features else []
+            if cache is not None:
+                cache[set_key] = own
+        cands += own
         seq, score, state = select_features(cands, body.occ, params, costs[bi])
         if residual is not None:
             residual.append(body.points[state != body.occ])
@@ -1181,6 +1194,19 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
     return {"version": 1, "bodies": bodies_out,
             "iou": float(total_inter / total_union) if total_union else 0.0,
             "params": params.as_dict(), "seconds": time.perf_counter() - t_start}
+
+
+def _set_candidates(body, sets) -> list[Candidate]:
+    """The PCS sets' solids on the body's grid as candidates (:mod:`setcands`)."""
+    from freecad_pcs.engine.setcands import set_solids
+
+    out = []
+    for s in set_solids(sets, body.points, float(np.min(body.grid.step)), body.occ):
+        c = Candidate("set", s["role"], s["kind"], -1, 0.0, 0.0, [s["sweep"]["loop2d"]], None,
+                      s["idx"], f"set {s['set']} ({s['kind']})")
+        c.sweep = s["sweep"]
+        out.append(c)
+    return out
 
 
 def _designer_form(seq, cands, dirs, body, params, memo: dict | None = None) -> list[dict]:
@@ -1233,6 +1259,9 @@ def _designer_form(seq, cands, dirs, body, params, memo: dict | None = None) -> 
     free_tol = params.free_simplify * float(np.min(body.grid.step))
     for k, it in enumerate(joined):
         c = it["c"]
+        if c.kind == "set":
+            feats.append(_set_feature(c, it, k, body, free_tol, memo))
+            continue
         D = dirs[c.direction]
         size = D.size
         loops = _designer_loops(it["loops"], size, free_tol, memo)
@@ -1283,6 +1312,50 @@ def _designer_form(seq, cands, dirs, body, params, memo: dict | None = None) -> 
             seen[ft["name"]] = seen.get(ft["name"], 0) + 1
             ft["name"] = f"{ft['name']} {seen[ft['name']]}"
     return feats
+
+
+#: FEATURE names of a set's solid: (type, role) -> name
+_SET_NAMES = {("pipe", "add"): "Pipe", ("pipe", "cut"): "Subtractive pipe",
+              ("loft", "add"): "Loft", ("loft", "cut"): "Subtractive loft",
+              ("revolve", "add"): "Revolution", ("revolve", "cut"): "Groove",
+              ("helix", "add"): "Helix", ("helix", "cut"): "Subtractive helix"}
+
+
+def _set_feature(c, it, k, body, free_tol, memo) -> dict:
+    """The FEATURE of a set's solid (:func:`_set_candidates`): its profile as designer loops
+    (a loft's sections as smooth loops of matching points, so the loft does not twist)."""
+    sw = c.sweep
+    kind = sw["type"]
+    q = np.asarray(sw["loop2d"], dtype=float)
+    size = float(np.ptp(q, axis=0).max())
+    name = _SET_NAMES[(kind, it["role"])] + (" body" if k == 0 and it["role"] == "add" else "")
+    feat = {"name": name, "type": kind, "role": it["role"], "plane": dict(sw["plane"])}
+    if kind == "loft":
+        corner = bool(sw.get("corner"))
+        feat["loops"] = [_smooth_loop(q, corner)]
+        feat["sections"] = [{"plane": dict(s["plane"]),
+                             "loops": [_smooth_loop(s["loop2d"], corner)]}
+                            for s in sw["sections"]]
+        feat["ruled"] = False
+    else:
+        feat["loops"] = _designer_loops([q], size, min(free_tol, 0.01 * size), memo)
+    if kind == "pipe":
+        feat["path"] = [list(map(float, p)) for p in sw["path"]]
+    elif kind == "revolve":
+        feat["angle"] = float(sw["angle"])
+    elif kind == "helix":
+        feat.update(pitch=float(sw["pitch"]), height=float(sw["height"]),
+                    left_handed=bool(sw["left_handed"]))
+    feat["gain"] = float(it["gain"])
+    feat["source"] = c.source
+    return feat
+
+
+def _smooth_loop(q, corner: bool = False) -> dict:
+    """A closed loop drawn as one interpolated B-spline through its points (from its first
+    point round to it again, a sharp corner there, when ``corner``)."""
+    return {"points2d": np.asarray(q, dtype=float).tolist(), "primitive": None,
+            "smooth": "corner" if corner else True}
 
 
 def _designer_loops(qs_in, size, free_tol, memo) -> list[dict]:
