@@ -51,6 +51,10 @@ MIN_POINTS = 50
 #: corner, where the section's B-spline starts and ends.
 CORNER_DEG = 30.0
 
+#: Agreement a loft may lose when it goes through fewer of its sections (IoU on the grid):
+#: the composition's cost of a feature (ComposeParams.feature_cost), each section a sketch.
+THIN_LOSS = 0.004
+
 #: Points of each loft section's loop (an interpolated closed B-spline through them).
 LOFT_POINTS = 32
 
@@ -269,10 +273,11 @@ def sweep_tube(params: dict, cell: float, ext=(0.0, 0.0)) -> Tube | None:
     return _extended(P, T, X, Y, poly, ext, cell / STATIONS_PER_CELL)
 
 
-def loft_tube(params: dict, cell: float, ext=(0.0, 0.0)) -> Tube | None:
+def loft_tube(params: dict, cell: float, ext=(0.0, 0.0), thin: float = 0.0) -> Tube | None:
     """The tube of a ``loft`` set: its closed profiles, each ring interpolated linearly to the
     next, the starts matched; prolonged straight by ``ext`` at its ends, where its first and
-    last sections move (``tube.sections``: (plane, (k, 2) points) per profile)."""
+    last sections move (``tube.sections``: (plane, (k, 2) points) per profile); ``thin`` > 0:
+    only the sections :func:`_fewest_sections` keeps within ``thin``."""
     profs = [p for p in params.get("profiles") or [] if p.get("closed")]
     if len(profs) < 2 or len(profs) != len(params.get("profiles") or []):
         return None
@@ -299,8 +304,10 @@ def loft_tube(params: dict, cell: float, ext=(0.0, 0.0)) -> Tube | None:
             ring, q = np.roll(ring, -shift, axis=0), np.roll(q, -shift, axis=0)
         rings.append(ring)
         flat.append(q)
-    centres, Ts, Xs, Ys, polys = [], [], [], [], []
     frames = [_plane(pr) for pr in profs]
+    keep = _fewest_sections(rings, thin) if thin > 0 else list(range(len(rings)))
+    rings, flat, frames = ([a[k] for k in keep] for a in (rings, flat, frames))
+    centres, Ts, Xs, Ys, polys = [], [], [], [], []
     for k in range(len(rings) - 1):
         gap = float(np.linalg.norm(rings[k + 1].mean(axis=0) - rings[k].mean(axis=0)))
         m = int(min(MAX_STATIONS // len(rings), max(1, math.ceil(gap / (cell / 2)))))
@@ -331,6 +338,32 @@ def loft_tube(params: dict, cell: float, ext=(0.0, 0.0)) -> Tube | None:
     tube.sections = [(_plane_dict(o, n, x), q) for o, n, x, q in secs]
     tube.corner = corner
     return tube
+
+
+def _fewest_sections(rings: list, tol: float) -> list[int]:
+    """Indices of the sections to keep: an inner section goes while every section between its
+    kept neighbours lies within ``tol`` of their linear blend (point against point, at its
+    distance between their centres), the closest first. A wing that tapers linearly keeps its two
+    ends. Fewer sections are what a designer lofts through, and OCC's volume of a loft through
+    many is wrong: through eight, the surface is of degree 7 across them and
+    ``Shape.Volume`` came out 14 % low (its tessellation's was right)."""
+    def worst(i0, i1):  # the farthest of the sections between i0 and i1 from their blend
+        a, b = rings[i0], rings[i1]
+        ca, cb = a.mean(axis=0), b.mean(axis=0)
+        out = 0.0
+        for m in rings[i0 + 1:i1]:
+            w = float(np.clip((m.mean(axis=0) - ca) @ (cb - ca)
+                              / max((cb - ca) @ (cb - ca), 1e-300), 0, 1))
+            out = max(out, float(np.linalg.norm((1 - w) * a + w * b - m, axis=1).max()))
+        return out
+
+    keep = list(range(len(rings)))
+    while len(keep) > 2:
+        dev, j = min((worst(keep[j - 1], keep[j + 1]), j) for j in range(1, len(keep) - 1))
+        if dev > tol:
+            break
+        keep.pop(j)
+    return keep
 
 
 def helix_tube(params: dict, cell: float, ext=(0.0, 0.0)) -> Tube | None:
@@ -516,6 +549,12 @@ def set_solids(sets, points: np.ndarray, cell: float, occ: np.ndarray | None = N
     return out
 
 
+def _iou(solid, points, occ) -> float:
+    ins = solid.inside(points)
+    union = np.count_nonzero(ins | occ)
+    return np.count_nonzero(ins & occ) / union if union else 0.0
+
+
 def _grow(make, points, occ, cell):
     """The tube ``make(ext)`` prolonged at each end, a grid cell at a time, while the cell's
     points in the prolongation are mostly inside the mesh (at most 1.5 profile sizes plus two
@@ -568,6 +607,13 @@ def _solid(kind, p, cell, points=None, occ=None):
                       "loop2d": tube.polys[0], "path": tube.centres[keep].tolist()}
     if kind == "loft":
         tube = _grow(lambda e: loft_tube(p, cell, e), points, occ, cell)
+        if tube is not None and occ is not None and len(tube.sections) > 2:
+            # through fewer sections where the grid sees no difference (a linear taper: its
+            # ends alone; a wing's varying profile keeps its sections)
+            thin = _grow(lambda e: loft_tube(p, cell, e, thin=0.5 * cell), points, occ, cell)
+            if thin is not None and len(thin.sections) < len(tube.sections) and \
+                    _iou(thin, points, occ) >= _iou(tube, points, occ) - THIN_LOSS:
+                tube = thin
         if tube is None:
             return None, None
         secs = []

@@ -174,3 +174,15 @@ def test_unknown_material_and_disabled_sets_are_left_out(swept):
     for st in sets:
         st["material"], st["enabled"] = "added", False
     assert SC.set_solids(sets, pts, 1.0) == []
+
+
+def test_fewest_sections_keeps_what_a_blend_cannot_make():
+    """Rings of a linear taper reduce to its two ends; a ring pushed aside stays."""
+    t = np.linspace(0, 2 * math.pi, 32, endpoint=False)
+    ring = lambda r, z, dx=0.0: np.stack([dx + r * np.cos(t), r * np.sin(t),  # noqa: E731
+                                          np.full_like(t, z)], axis=1)
+    taper = [ring(10 - z / 10, z) for z in np.linspace(0, 50, 6)]
+    assert SC._fewest_sections(taper, 0.01) == [0, 5]
+    bent = [ring(10, z, dx=(3.0 if k == 3 else 0.0)) for k, z in enumerate(np.linspace(0, 50, 6))]
+    keep = SC._fewest_sections(bent, 0.01)
+    assert 3 in keep and keep[0] == 0 and keep[-1] == 5 and len(keep) < 6
