@@ -717,10 +717,12 @@ def _extras(extras, analysis, set_objs, built, shape, warnings, model_built=None
             from freecad_pcs.cad.deviation import shape_triangles
             from freecad_pcs.engine.plot import plot_sections
 
-            v, f = shape_triangles(shape, 2e-3 * shape.BoundBox.DiagonalLength)
+            from freecad_pcs.cad.geometry import shape_box
+
+            diag = shape_box(shape).DiagonalLength
+            v, f = shape_triangles(shape, 2e-3 * diag)
             # the part's edges in dark grey, each feature's profile sketches in its set colour
-            curves = [([(p.x, p.y, p.z) for p in e.discretize(Deflection=0.01 * shape.BoundBox
-                                                                 .DiagonalLength)],
+            curves = [([(p.x, p.y, p.z) for p in e.discretize(Deflection=0.01 * diag)],
                         False, "#333333", 0.6) for e in shape.Edges]
             colors = {obj.SetId: obj.Color for obj in set_objs}
             sketches = []
@@ -795,7 +797,9 @@ def _report(job, result, set_objs, built, shape, agree, timings, warnings,
         })
     part = None
     if shape is not None:
-        bb = shape.BoundBox
+        from freecad_pcs.cad.geometry import shape_box
+
+        bb = shape_box(shape)
         part = {"volume": float(shape.Volume), "area": float(shape.Area),
                 "solids": len(shape.Solids), "valid": bool(shape.isValid()),
                 "bbox": [bb.XMin, bb.YMin, bb.ZMin, bb.XMax, bb.YMax, bb.ZMax]}

@@ -7,14 +7,20 @@
     feature's plane (``MapMode`` Deactivated, ``Placement`` = the plane) holding all its loops
     (an outline and its holes are one sketch, as a designer draws them for one Pad), then
     ``PartDesign::Pad`` / ``Pocket`` (extrude, add / cut), ``PartDesign::Revolution`` /
-    ``Groove`` (revolve about the sketch's V axis) or ``PartDesign::AdditiveHelix`` /
-    ``SubtractiveHelix`` (helix: a thread, the profile screwed along the sketch's V axis).
+    ``Groove`` (revolve about the sketch's V axis, by less than a turn from ``e_u`` towards
+    ``e_w``, below, checked after the recompute and ``Reversed`` if a version turns the other
+    way), ``PartDesign::AdditiveHelix`` / ``SubtractiveHelix`` (helix: a thread or a coil, the
+    profile screwed along the sketch's V axis), ``PartDesign::AdditivePipe`` /
+    ``SubtractivePipe`` (pipe: along its path, a sketch in the Body when planar, else a bound
+    3D curve) or ``PartDesign::AdditiveLoft`` / ``SubtractiveLoft`` (loft: a sketch per
+    section), see :mod:`freecad_pcs.cad.pipeloft`.
     Features are labelled by the model's ``name`` (``Pad base``, ``Pocket hole``), sketches
     ``Sketch <name>``.
 ``mode="part"``
     the Part workbench: the same sketches, ``Part::Extrusion`` (Solid, FaceMakerBullseye, so
-    holes are holes) / ``Part::Revolution`` / ``Part::Sweep`` along a ``Part::Helix`` (Frenet),
-    then ``Part::Fuse`` / ``Part::Cut`` in order; one result object per body.
+    holes are holes) / ``Part::Revolution`` / ``Part::Sweep`` along a ``Part::Helix`` (Frenet)
+    or along the path / ``Part::Loft``, then ``Part::Fuse`` / ``Part::Cut`` in order; one
+    result object per body.
 
 The MODEL's extrude solid is the region swept from the plane along ``+normal`` by ``length``,
 for cuts as well: a Pocket cuts opposite to its sketch's normal unless ``Reversed``, so pockets
@@ -54,7 +60,7 @@ import FreeCAD
 import numpy as np
 import Part
 
-from freecad_pcs.cad import geometry, sketch
+from freecad_pcs.cad import geometry, pipeloft, sketch
 from freecad_pcs.engine.slices import _crossings, _orient, loops_cross, self_intersects  # noqa: F401
 
 #: Relative size (of the loop) under which a coordinate counts as zero; also point merging.
@@ -79,6 +85,10 @@ _KINDS = {
     ("revolve", "cut"): ("PartDesign::Groove", "Groove"),
     ("helix", "add"): ("PartDesign::AdditiveHelix", "AdditiveHelix"),
     ("helix", "cut"): ("PartDesign::SubtractiveHelix", "SubtractiveHelix"),
+    ("pipe", "add"): ("PartDesign::AdditivePipe", "AdditivePipe"),
+    ("pipe", "cut"): ("PartDesign::SubtractivePipe", "SubtractivePipe"),
+    ("loft", "add"): ("PartDesign::AdditiveLoft", "AdditiveLoft"),
+    ("loft", "cut"): ("PartDesign::SubtractiveLoft", "SubtractiveLoft"),
 }
 
 #: Most turns a helix may make: OCC sweeps every turn as B-spline faces (a few ms a turn
@@ -281,6 +291,11 @@ def check_feature(feature) -> None:
         n = len(feature.get("loops") or [])
         if n != 1:
             raise FeatureError(f"a helix has one profile loop (the tooth), got {n}")
+    elif kind in ("pipe", "loft"):
+        try:
+            (pipeloft.check_pipe if kind == "pipe" else pipeloft.check_loft)(feature)
+        except pipeloft.PipeLoftError as exc:
+            raise FeatureError(str(exc)) from exc
     else:
         angle = _number(feature.get("angle", 360.0))
         if not (0 < angle <= 360.0 + 1e-9):
@@ -474,7 +489,7 @@ def _interior_point(solid):
 
     None when neither is found (then nothing is concluded about the solid).
     """
-    size = solid.BoundBox.DiagonalLength
+    size = geometry.shape_box(solid).DiagonalLength
     tol = 1e-9 * size
     centre = solid.CenterOfMass
     if solid.isInside(centre, tol, False):
@@ -555,7 +570,7 @@ def _on_plus_side(obj, plane: dict) -> bool | None:
         shape = getattr(obj, "AddSubShape", None)
         if shape is None or shape.isNull():
             return None
-        bb = shape.BoundBox
+        bb = geometry.shape_box(shape)
     except (RuntimeError, Part.OCCError):
         return None
     origin, _, _, normal = geometry.plane_frame(plane)
@@ -600,11 +615,16 @@ def _body_feature(doc, body, feature, loops, entry, volume, tip):
     type_id, base = _KINDS[(kind, role)]
     sk, info = make_feature_sketch(doc, feature, loops, container=body)
     entry.update(sketch=sk, **info)
+    aux = _aux_objects(doc, feature, entry, body)
     obj = body.newObject(type_id, base)
     entry["object"] = obj
     obj.Label = entry["name"]
     obj.Profile = sk
-    if kind == "extrude":
+    if kind == "pipe":
+        pipeloft.set_pipe(obj, sk, *aux)
+    elif kind == "loft":
+        pipeloft.set_loft(obj, sk, aux)
+    elif kind == "extrude":
         obj.Type = "Length"
         obj.Length = float(feature["length"])
         obj.Reversed = role == "cut"  # a Pocket cuts against its sketch's normal by default
@@ -628,21 +648,88 @@ def _body_feature(doc, body, feature, loops, entry, volume, tip):
             _recompute(doc)
     if kind == "helix" and obj.isValid():
         _orient_helix(doc, obj, feature, loops, entry)
+    if kind == "revolve" and obj.isValid() and float(feature.get("angle", 360.0)) < 360.0:
+        _orient_revolve(doc, obj, "Reversed", feature, loops, entry)
     error = _result_error(obj, volume, role, single=True, check_valid=False)
     after = None
     if error is None:
         after = _solid_volume(obj.Shape)
         error = _pieces_error(obj, tip, role, volume, after)
     if error is None:
-        sk.Visibility = False
+        for o in [sk] + [a for a in entry.get("made", []) if a.TypeId.startswith("Sketcher")]:
+            o.Visibility = False
         entry["ok"] = True
         return after
     error += _sketch_state(sk)
-    _remove(doc, [obj, sk], body)
+    _remove(doc, [obj, sk] + entry.get("made", []), body)
     entry.update(object=None, sketch=None, error=error)
     body.Tip = tip
     _recompute(doc)
     return volume
+
+
+def _aux_objects(doc, feature, entry, body=None):
+    """What a pipe or a loft needs besides its profile sketch: ``(spine, sub-elements)`` of a
+    pipe's path, a loft's further section sketches; ``()`` otherwise. Everything made is
+    listed in ``entry["made"]`` (removed with the feature if it fails)."""
+    kind = feature["type"]
+    entry["made"] = []
+    if kind == "pipe":
+        spine, subs, made = pipeloft.make_spine(doc, feature, entry["name"], body)
+        entry["made"] = made
+        return spine, subs
+    if kind == "loft":
+        out = []
+        for k, (sec, loops) in enumerate(zip(feature["sections"], entry["section_loops"])):
+            sk, _ = make_feature_sketch(doc, {"name": f"{entry['name']} {k + 2}",
+                                              "plane": sec["plane"]}, loops, container=body)
+            entry["made"].append(sk)
+            out.append(sk)
+        return out
+    return ()
+
+
+def _arc_sense(shape, feature: dict, loops: list[dict]) -> bool | None:
+    """Whether a revolution by ``angle`` < 360 turned the MODEL's way (from ``e_u`` towards
+    ``e_w``, counter-clockwise about ``+v``): a point inside the profile turned by ``phi`` =
+    half of ``min(angle, 360 - angle)`` is in ``shape`` and not when turned by ``-phi`` (past
+    180 degrees, half the angle is inside turned either way); None when the probe tells
+    nothing (both or neither, no inner point)."""
+    try:
+        inner = _loop_inner_point(loop_outline(loops[0]))
+        if inner is None or shape.isNull() or not shape.Solids:
+            return None
+        angle = float(feature.get("angle", 360.0))
+        half = math.radians(min(angle, 360.0 - angle)) / 2.0
+        tol = 1e-9 * shape.BoundBox.DiagonalLength
+        plane = feature["plane"]
+        u, v = float(inner[0]), float(inner[1])
+        right = shape.isInside(geometry.vec(helix_point(plane, u, half, v)), tol, False)
+        mirrored = shape.isInside(geometry.vec(helix_point(plane, u, -half, v)), tol, False)
+    except (RuntimeError, Part.OCCError, ValueError):
+        return None
+    return None if right == mirrored else right
+
+
+def _orient_revolve(doc, obj, prop, feature, loops, entry) -> None:
+    """Turn a partial revolution the MODEL's way (:func:`_arc_sense`): flip ``prop``
+    (a PartDesign ``Reversed``) or negate a Part revolution's ``Angle``; reported in the
+    feature's ``warnings`` only when the probe still disagrees."""
+    def shape_of():
+        if hasattr(obj, "AddSubShape"):
+            shape = obj.AddSubShape.copy()
+            shape.Placement = obj.Placement.multiply(shape.Placement)
+            return shape
+        return obj.Shape
+    if _arc_sense(shape_of(), feature, loops) is not False:
+        return
+    if prop == "Angle":
+        obj.Angle = -float(obj.Angle)
+    else:
+        setattr(obj, prop, not getattr(obj, prop))
+    _recompute(doc)
+    if obj.isValid() and _arc_sense(shape_of(), feature, loops) is False:
+        entry.setdefault("warnings", []).append("revolution turned the other way either way")
 
 
 def _orient_helix(doc, obj, feature, loops, entry) -> None:
@@ -755,7 +842,7 @@ def _drop_invalid(doc, body, entries) -> None:
         if bad is None:
             return
         FreeCAD.Console.PrintWarning(f"PCS model: {bad['name']}: invalid shape; left out\n")
-        _remove(doc, [bad["object"], bad["sketch"]], body)
+        _remove(doc, [bad["object"], bad["sketch"], *bad.get("made", [])], body)
         bad.update(object=None, sketch=None, ok=False, error="invalid shape")
         _recompute(doc)
 
@@ -764,8 +851,9 @@ def _try_body_feature(doc, body, feature, loops, entry, volume, tip):
     try:
         return _body_feature(doc, body, feature, loops, entry, volume, tip)
     except Exception as exc:  # noqa: BLE001 - one feature failing must not stop the rest
-        _remove(doc, [entry.get("object"), entry.get("sketch")], body)
-        entry.update(object=None, sketch=None, ok=False, error=f"{type(exc).__name__}: {exc}")
+        _remove(doc, [entry.get("object"), entry.get("sketch"), *entry.get("made", [])], body)
+        entry.update(object=None, sketch=None, made=[], ok=False,
+                     error=f"{type(exc).__name__}: {exc}")
         body.Tip = tip
         _recompute(doc)
         return volume
@@ -815,7 +903,8 @@ def _touching_loops(feature: dict, loops: list[dict], solid) -> list[int]:
     groups = loop_groups(loops)
     if not groups:
         return []
-    if solid is None or solid.isNull() or not solid.Solids:
+    if solid is None or solid.isNull() or not solid.Solids or feature["type"] in ("pipe",
+                                                                                 "loft"):
         return sorted(groups[0])
     pl = geometry.plane_placement(feature["plane"])
     origin, _, ydir, normal = geometry.plane_frame(feature["plane"])
@@ -860,6 +949,15 @@ def _part_tool(doc, feature, loops, entry):
         tool.Symmetric = False
     elif feature["type"] == "helix":
         tool = _part_helix(doc, feature, loops, sk, entry)
+    elif feature["type"] in ("pipe", "loft"):
+        aux = _aux_objects(doc, feature, entry)
+        entry["aux"] = entry.pop("made")
+        if feature["type"] == "pipe":
+            tool = doc.addObject("Part::Sweep", "Sweep")
+            pipeloft.set_pipe(tool, sk, *aux)
+        else:
+            tool = doc.addObject("Part::Loft", "Loft")
+            pipeloft.set_loft(tool, sk, aux)
     else:
         tool = doc.addObject("Part::Revolution", "Revolve")
         tool.Source = sk
@@ -928,6 +1026,9 @@ def _part_feature(doc, feature, loops, entry, current, volume):
             result.Refine = True
         result.Label = f"{'Fuse' if role == 'add' else 'Cut'} {entry['name']}"
     _recompute(doc)
+    if feature["type"] == "revolve" and float(feature.get("angle", 360.0)) < 360.0 \
+            and tool.isValid():
+        _orient_revolve(doc, tool, "Angle", feature, loops, entry)
     error = _result_error(tool, 0.0, "add", single=False)
     if error is not None:
         error = f"tool: {error}"
@@ -1030,8 +1131,8 @@ def build_model(doc, model: dict, mode: str = "body", name: str = "PcsPart",
             except (RuntimeError, Part.OCCError):
                 pass
     for entry in features:
-        entry.pop("tool", None)
-        entry.pop("aux", None)
+        for key in ("tool", "aux", "made", "section_loops"):
+            entry.pop(key, None)
     return {"bodies": bodies, "features": features, "shape": Part.Compound(solids)}
 
 
@@ -1054,6 +1155,14 @@ def _prepare(feature, index: int, bid):
     if not loops:
         entry["error"] = "no valid loop" + (f" ({'; '.join(warnings)})" if warnings else "")
         return feature, entry, None
+    if feature["type"] == "loft":
+        entry["section_loops"] = []
+        for k, sec in enumerate(feature["sections"]):
+            sl, sw = clean_loops({"type": "loft", "loops": sec["loops"]})
+            if not sl:
+                entry["error"] = f"loft section {k + 2}: no valid loop ({'; '.join(sw)})"
+                return feature, entry, None
+            entry["section_loops"].append(sl)
     if feature["type"] == "helix":
         try:
             check_helix_profile(feature, loops)

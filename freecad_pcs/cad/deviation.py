@@ -139,7 +139,7 @@ TOL_FREEFORM = 1e-2
 
 def default_tolerance(shape) -> float:
     """Chord tolerance for ``shape``: finer when all its faces are analytic."""
-    diag = float(shape.BoundBox.DiagonalLength) or 1.0
+    diag = float(geometry.shape_box(shape).DiagonalLength) or 1.0
     free = any("BSpline" in type(f.Surface).__name__ or "Bezier" in type(f.Surface).__name__
                for f in shape.Faces)
     return (TOL_FREEFORM if free else TOL_ANALYTIC) * diag
@@ -236,7 +236,7 @@ def _tessellation_distances(points, shape, tolerance, k: int = 16,
     if len(f) == 0:
         raise ValueError("the shape has no faces to measure against")
     tri = v[f]
-    spacing = float(shape.BoundBox.DiagonalLength or 1.0) / 100.0
+    spacing = float(geometry.shape_box(shape).DiagonalLength or 1.0) / 100.0
     count = _sample_count(tri, spacing)
     if count > MAX_SAMPLES:
         spacing *= float(np.sqrt(count / MAX_SAMPLES)) * 1.05

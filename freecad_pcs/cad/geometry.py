@@ -95,6 +95,16 @@ def plane_placement(plane: dict) -> FreeCAD.Placement:
     return frame_placement(*plane_frame(plane))
 
 
+def shape_box(shape):
+    """The shape's tight bounding box: ``Shape.BoundBox`` is the box of its B-spline poles,
+    which a swept surface's lie far outside (a 150 mm pipe: 4 m), and tolerances taken from
+    it (a tessellation's, a probe's) were 30 times too coarse."""
+    try:
+        return shape.optimalBoundingBox()
+    except (AttributeError, RuntimeError, Part.OCCError):
+        return shape.BoundBox
+
+
 def to_3d(plane: dict, points2d) -> np.ndarray:
     """Map ``(n, 2)`` profile coordinates to ``(n, 3)`` model coordinates."""
     o, x, y, _ = plane_frame(plane)

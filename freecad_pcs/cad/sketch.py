@@ -187,6 +187,20 @@ def add_loop(sk, loop: dict, constrain: bool = True, complete: bool = True,
     prim = loop.get("primitive") or None
     profile = {"closed": True, "points2d": pts, "primitive": prim, "bspline": None}
     size = geometry.profile_size(profile)
+    if loop.get("smooth") and prim is None and len(pts) >= 3:
+        # one closed B-spline through the points (a loft's section: its points correspond
+        # to the next section's, from the same start); "corner": the start is a sharp corner
+        # (an airfoil's tail), so the curve starts and ends there, not smooth through it (a
+        # periodic one rings about the corner, and the loft between such sections waved by
+        # 3 mm on a 120 mm wing)
+        if loop["smooth"] != "corner":
+            return fill_sketch(sk, profile, constrain, complete)
+        p = geometry.dedupe(geometry.as_array(pts, 2), closed=True)
+        curve = geometry.interpolate_bspline(np.vstack([p, p[:1]]), closed=False)
+        geo = sk.addGeometry(curve, False)
+        if constrain and complete:
+            _try(sk, (None, "Block", geo), _endpoints(sk), size)
+        return "bspline-interpolated"
     if prim is None or prim.get("type") not in ("circle", "polygon"):
         p = geometry.dedupe(geometry.as_array(pts, 2), closed=True) if len(pts) else []
         if 3 <= len(p) <= POLYLINE_MAX_POINTS:

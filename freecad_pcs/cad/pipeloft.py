@@ -1,0 +1,192 @@
+"""Pipe and Loft features of a MODEL (a set's sweep or loft, ``docs/result-schema.md``).
+
+A ``pipe`` FEATURE is its profile sketch (``plane``, ``loops``: the plane at the path's start,
+its normal the path's tangent) swept along ``path`` (3D points from that start). A ``loft``
+FEATURE is its first section (``plane``, ``loops``) and its further ``sections`` (each a
+``plane`` and one loop), joined in order.
+
+In a Body (``mode="body"``):
+
+- the path is a sketch in the Body when it lies in a plane (within 1e-6 of its size): a
+  B-spline through its points, blocked, ``Sketch path <name>``, which a designer edits like
+  any sketch; a 3D path is a ``Part::Feature`` ``Path <name>`` outside the Body, brought in
+  by a ``PartDesign::SubShapeBinder`` (a PartDesign feature may not link out of its Body);
+- ``PartDesign::AdditivePipe`` / ``SubtractivePipe`` (mode Standard: the profile is carried
+  along the path without twisting, as the engine measured it);
+- ``PartDesign::AdditiveLoft`` / ``SubtractiveLoft``: a sketch per section in the Body, each
+  one loop (a B-spline through points that correspond from section to section, so the loft
+  does not twist), ``Sections`` in order, not ruled.
+
+In the Part workbench the same sketches and path, ``Part::Sweep`` (Solid, Frenet off) and
+``Part::Loft`` (Solid, Ruled off).
+"""
+
+from __future__ import annotations
+
+
+import numpy as np
+import Part
+
+from freecad_pcs.cad import geometry
+
+#: A path lies in a plane when no point is farther from it than this, relative to its size
+#: (the engine's paths are fits through section centres: a bent rod's, drawn in a plane,
+#: came 2e-4 mm off it, 1.5e-6 of its size); it is drawn in that plane.
+PLANAR_TOLERANCE = 1e-3
+
+
+class PipeLoftError(ValueError):
+    """A pipe or loft FEATURE that cannot be built; the message says why."""
+
+
+def check_pipe(feature: dict) -> None:
+    """Raise :class:`PipeLoftError` unless ``feature["path"]`` is a usable path."""
+    try:
+        p = np.asarray(feature.get("path"), dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise PipeLoftError(f"pipe path is not a list of points: {exc}") from exc
+    if p.ndim != 2 or p.shape[1] != 3 or len(p) < 2:
+        raise PipeLoftError(f"pipe path must be >= 2 points (x, y, z), got shape {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise PipeLoftError("pipe path has non-finite coordinates")
+    if float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) <= 0:
+        raise PipeLoftError("pipe path has no length")
+
+
+def check_loft(feature: dict) -> None:
+    """Raise :class:`PipeLoftError` unless ``feature`` has one loop and >= 1 further
+    section, each a plane and one loop."""
+    n = len(feature.get("loops") or [])
+    if n != 1:
+        raise PipeLoftError(f"a loft section has one loop, got {n} in the first")
+    secs = feature.get("sections")
+    if not isinstance(secs, list) or not secs:
+        raise PipeLoftError("a loft needs at least one further section")
+    for k, sec in enumerate(secs):
+        if not isinstance(sec, dict) or not isinstance(sec.get("plane"), dict):
+            raise PipeLoftError(f"loft section {k + 1}: no plane")
+        try:
+            geometry.plane_frame(sec["plane"])
+        except (ValueError, TypeError) as exc:
+            raise PipeLoftError(f"loft section {k + 1}: bad plane: {exc}") from exc
+        m = len(sec.get("loops") or [])
+        if m != 1:
+            raise PipeLoftError(f"loft section {k + 1}: one loop expected, got {m}")
+
+
+def path_plane(points) -> dict | None:
+    """The plane a path lies in (PROFILE plane: origin its first point, xdir its chord),
+    or None for a 3D path or a straight one (any plane holds a line: its own sketch is
+    placed on the plane through it and the profile's x direction, see :func:`make_spine`)."""
+    p = geometry.as_array(points, 3)
+    size = float(np.linalg.norm(np.ptp(p, axis=0)))
+    if size <= 0:
+        return None
+    c = p.mean(axis=0)
+    _, s, vt = np.linalg.svd(p - c, full_matrices=False)
+    if float(np.abs((p - c) @ vt[1]).max()) <= PLANAR_TOLERANCE * size:
+        return None  # a line
+    n = vt[2]
+    if float(np.abs((p - c) @ n).max()) > PLANAR_TOLERANCE * size:
+        return None
+    x = p[-1] - p[0]
+    x = x - (x @ n) * n
+    if np.linalg.norm(x) <= 1e-9 * size:
+        x = vt[0]
+    return {"origin": p[0].tolist(), "normal": n.tolist(),
+            "xdir": (x / np.linalg.norm(x)).tolist()}
+
+
+def make_spine(doc, feature: dict, name: str, body=None):
+    """The path of a pipe as an object: ``(object, sub-element names, objects made)``.
+
+    A planar (or straight) path: a sketch (in ``body`` if given) holding one blocked
+    B-spline (a line for two points); else a hidden ``Part::Feature`` and, in a Body, a
+    ``PartDesign::SubShapeBinder`` of it.
+    """
+    pts = geometry.dedupe(geometry.as_array(feature["path"], 3), closed=False)
+    if len(pts) < 2:
+        raise PipeLoftError("pipe path has fewer than 2 distinct points")
+    plane = path_plane(pts)
+    if plane is None and _is_line(pts):
+        # a straight path: the plane through it and the profile's x direction
+        _, x_p, _, _ = geometry.plane_frame(feature["plane"])
+        d = (pts[-1] - pts[0]) / np.linalg.norm(pts[-1] - pts[0])
+        n = np.cross(d, x_p)
+        if np.linalg.norm(n) < 1e-9:
+            n = geometry.perpendicular(d)
+        plane = {"origin": pts[0].tolist(), "normal": (n / np.linalg.norm(n)).tolist(),
+                 "xdir": d.tolist()}
+    made = []
+    if plane is not None:
+        sk = (body.newObject("Sketcher::SketchObject", "Sketch") if body is not None
+              else doc.addObject("Sketcher::SketchObject", "Sketch"))
+        made.append(sk)
+        sk.Label = f"Sketch path {name}"
+        sk.Placement = geometry.plane_placement(plane)
+        o, x, y, _ = geometry.plane_frame(plane)
+        q = np.stack([(pts - o) @ x, (pts - o) @ y], axis=1)
+        if len(q) == 2 or _is_line(pts):
+            geo = sk.addGeometry(Part.LineSegment(geometry.vec(q[0]), geometry.vec(q[-1])),
+                                 False)
+        else:
+            geo = sk.addGeometry(geometry.interpolate_bspline(q, closed=False), False)
+        try:
+            import Sketcher
+
+            sk.addConstraint(Sketcher.Constraint("Block", geo))
+        except Exception:  # noqa: BLE001 - an unblocked path is still a path
+            pass
+        return sk, ["Edge1"], made
+    path = doc.addObject("Part::Feature", "Path")
+    made.append(path)
+    path.Label = f"Path {name}"
+    path.Shape = Part.Wire([geometry.path_bspline(pts).toShape()])
+    path.Visibility = False
+    if body is None:
+        return path, ["Edge1"], made
+    binder = body.newObject("PartDesign::SubShapeBinder", "Binder")
+    made.append(binder)
+    binder.Label = f"Path {name} (bound)"
+    binder.Support = [(path, ("Edge1",))]
+    doc.recompute()
+    return binder, ["Edge1"], made
+
+
+def _is_line(pts: np.ndarray) -> bool:
+    size = float(np.linalg.norm(pts[-1] - pts[0]))
+    if size <= 0:
+        return False
+    d = (pts[-1] - pts[0]) / size
+    rel = pts - pts[0]
+    off = rel - np.outer(rel @ d, d)
+    return float(np.linalg.norm(off, axis=1).max()) <= PLANAR_TOLERANCE * size
+
+
+def set_pipe(obj, sk, spine, subs) -> None:
+    """A PartDesign pipe (or a ``Part::Sweep``) of ``sk`` along ``spine``."""
+    if obj.TypeId == "Part::Sweep":
+        obj.Sections = [sk]
+        obj.Spine = (spine, subs)
+        obj.Solid = True
+        obj.Frenet = False
+        return
+    obj.Profile = sk
+    obj.Spine = (spine, subs)
+    obj.Mode = "Standard"
+    if hasattr(obj, "Transition"):
+        obj.Transition = "Transformed"
+
+
+def set_loft(obj, sk, sections) -> None:
+    """A PartDesign loft (or a ``Part::Loft``) from ``sk`` through ``sections`` (sketches)."""
+    if obj.TypeId == "Part::Loft":
+        obj.Sections = [sk] + list(sections)
+        obj.Solid = True
+        obj.Ruled = False
+        obj.Closed = False
+        return
+    obj.Profile = sk
+    obj.Sections = list(sections)
+    obj.Ruled = False
+    obj.Closed = False
