@@ -445,6 +445,76 @@ def make_l_bracket(rng):
     return shape, {"kind": "l_bracket", "units": "mm", "dims": dims, "volume_analytic": volume}
 
 
+# -- swept parts (a pipe, a partial revolution, a helical sweep, a loft) ---------------------
+
+
+def make_elbow(rng):
+    """A 90 degree elbow: a circle of radius ``tube_radius`` revolved a quarter turn about z at
+    ``bend_radius`` (from +x towards +y), the tube's centre line in the plane z = 0."""
+    r = float(_pick(rng, (3, 4, 5, 6, 8, 10)))
+    R = _step(rng, 3 * r, 6 * r, 1)
+    circle = Part.Face(Part.Wire(Part.makeCircle(r, V(R, 0, 0), V(0, 1, 0))))
+    shape = _solid(circle.revolve(V(0, 0, 0), Z, 90))
+    shape.translate(V(0, 0, r))
+    volume = math.pi * r * r * R * math.pi / 2.0
+    dims = {"tube_radius": r, "bend_radius": R, "angle": 90.0}
+    return shape, {"kind": "elbow", "units": "mm", "dims": dims, "volume_analytic": volume}
+
+
+def make_bent_tube(rng):
+    """A rod bent once: a circle swept along a line along +x, a quarter arc turning to +y and
+    a line along +y (a PartDesign Pipe's path of lines and an arc)."""
+    r = float(_pick(rng, (3, 4, 5, 6, 8)))
+    R = _step(rng, 3 * r, 5 * r, 1)
+    L1, L2 = _step(rng, 20, 80, 5), _step(rng, 20, 80, 5)
+    a = Part.LineSegment(V(0, 0, 0), V(L1, 0, 0)).toShape()
+    arc = Part.ArcOfCircle(Part.Circle(V(L1, R, 0), Z, R), -math.pi / 2, 0.0).toShape()
+    b = Part.LineSegment(V(L1 + R, R, 0), V(L1 + R, R + L2, 0)).toShape()
+    path = Part.Wire([a, arc, b])
+    profile = Part.Wire(Part.makeCircle(r, V(0, 0, 0), V(1, 0, 0)))
+    shape = _solid(path.makePipeShell([profile], True, False))
+    shape.translate(V(0, r, r))
+    volume = math.pi * r * r * (L1 + L2 + R * math.pi / 2.0)
+    dims = {"tube_radius": r, "bend_radius": R, "length_x": L1, "length_y": L2}
+    return shape, {"kind": "bent_tube", "units": "mm", "dims": dims, "volume_analytic": volume}
+
+
+def make_spring(rng):
+    """A coil spring: a circle of radius ``wire_radius`` swept along a right-handed helix
+    (``coil_radius``, ``pitch``, whole ``turns``) about z."""
+    r = float(_pick(rng, (1, 1.5, 2, 2.5, 3)))
+    Rc = _step(rng, 5 * r, 10 * r, 1)
+    p = _step(rng, 2 * r + 2, 2 * r + 8, 1)
+    n = int(rng.randint(3, 7))
+    helix = Part.makeHelix(p, n * p, Rc)
+    t = helix.Edges[0].tangentAt(helix.Edges[0].FirstParameter)
+    profile = Part.Wire(Part.makeCircle(r, V(Rc, 0, 0), t))
+    shape = _solid(Part.Wire(helix.Edges).makePipeShell([profile], True, True))
+    shape.translate(V(Rc + r, Rc + r, r))
+    volume = math.pi * r * r * n * math.hypot(2 * math.pi * Rc, p)
+    dims = {"wire_radius": r, "coil_radius": Rc, "pitch": p, "turns": n}
+    return shape, {"kind": "spring", "units": "mm", "dims": dims, "volume_analytic": volume}
+
+
+def make_wing(rng):
+    """A tapered elliptic wing: a loft from an ellipse (semi-axes ``chord``/2 along x,
+    ``thickness``/2 along y) at z = 0 to the same ellipse scaled by ``taper`` at z = ``span``,
+    its centre moved back by ``sweep`` along x (an oblique elliptic cone frustum)."""
+    c = _step(rng, 30, 80, 5)
+    t = _step(rng, 0.12 * c, 0.25 * c, 1)
+    H = _step(rng, 60, 150, 5)
+    k = round(_step(rng, 0.4, 0.8, 0.1), 1)
+    sx = _step(rng, 0, 0.5 * c * (1 - k) + 5, 1)
+    e0 = Part.Ellipse(V(0, 0, 0), c / 2.0, t / 2.0)
+    e1 = Part.Ellipse(V(sx, 0, H), k * c / 2.0, k * t / 2.0)
+    shape = _solid(Part.makeLoft([Part.Wire(e0.toShape()), Part.Wire(e1.toShape())], True,
+                                 True))
+    shape.translate(V(c / 2.0, t / 2.0, 0))
+    volume = math.pi * (c / 2.0) * (t / 2.0) * H / 3.0 * (1 + k + k * k)
+    dims = {"chord": c, "thickness": t, "span": H, "taper": k, "sweep": sx}
+    return shape, {"kind": "wing", "units": "mm", "dims": dims, "volume_analytic": volume}
+
+
 MAKERS = {
     "plate_holes": make_plate_holes,
     "plate_pocket": make_plate_pocket,
@@ -457,6 +527,10 @@ MAKERS = {
     "hex_nut_m": make_hex_nut_m,
     "flange": make_flange,
     "l_bracket": make_l_bracket,
+    "elbow": make_elbow,
+    "bent_tube": make_bent_tube,
+    "spring": make_spring,
+    "wing": make_wing,
 }
 KINDS = tuple(MAKERS)
 
@@ -465,7 +539,12 @@ KINDS = tuple(MAKERS)
 
 
 def _bbox(shape):
-    b = shape.BoundBox
+    # the tight box: a swept face's BoundBox is its poles' (a bent tube's reached 4 mm below
+    # its lowest point)
+    try:
+        b = shape.optimalBoundingBox()
+    except (AttributeError, RuntimeError, Part.OCCError):
+        b = shape.BoundBox
     return [b.XMin, b.YMin, b.ZMin, b.XMax, b.YMax, b.ZMax]
 
 

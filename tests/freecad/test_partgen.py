@@ -78,6 +78,17 @@ def volume_from_dims(kind, d):
         if hub:
             v += _circle(hub["diameter"]) * hub["height"]
         return v
+    if kind == "elbow":
+        return _circle(2 * d["tube_radius"]) * d["bend_radius"] * math.radians(d["angle"])
+    if kind == "bent_tube":
+        return _circle(2 * d["tube_radius"]) * (d["length_x"] + d["length_y"]
+                                                + d["bend_radius"] * math.pi / 2.0)
+    if kind == "spring":  # a tube's volume is its section times its path's length
+        return _circle(2 * d["wire_radius"]) * d["turns"] * math.hypot(
+            2 * math.pi * d["coil_radius"], d["pitch"])
+    if kind == "wing":  # an oblique elliptic cone frustum
+        k = d["taper"]
+        return math.pi * d["chord"] * d["thickness"] / 4.0 * d["span"] / 3.0 * (1 + k + k * k)
     if kind == "l_bracket":
         t, f = d["thickness"], d["inner_fillet"]
         area = d["leg_x"] * t + (d["leg_z"] - t) * t + (1 - math.pi / 4.0) * f * f
@@ -109,7 +120,28 @@ def extents_from_dims(kind, d):
         return d["diameter"], d["diameter"], d["thickness"] + (hub["height"] if hub else 0.0)
     if kind == "l_bracket":
         return d["leg_x"], d["width"], d["leg_z"]
-    return None
+    if kind == "elbow":
+        r, R = d["tube_radius"], d["bend_radius"]
+        return R + r, R + r, 2 * r
+    if kind == "bent_tube":
+        r, R = d["tube_radius"], d["bend_radius"]
+        return d["length_x"] + R + r, R + d["length_y"] + r, 2 * r
+    if kind == "wing":
+        a0, k, sx = d["chord"] / 2.0, d["taper"], d["sweep"]
+        x = max(a0, sx + k * a0) - min(-a0, sx - k * a0)
+        return x, d["thickness"], d["span"]
+    return None  # the spring: its tilted end faces'
+
+#: Volume agreement (relative) of the solid with its dimensions: OCC sweeps a helix as a
+#: B-spline surface (measured 1.3e-6 off), the rest is exact to rounding.
+VOLUME_REL = {"spring": 1e-5}
+
+#: Most triangles of a coarse export: a spring's 3-6 turns of a thin wire take more.
+MAX_EXPORT_FACETS = {"spring": 20000}
+
+#: How far a coarse export's volume may be from the solid's: a 1-3 mm wire drawn at 0.25 % of
+#: a 70 mm part's diagonal is a 12-sided prism, 7-8 % smaller (measured); 3 % for the rest.
+MESH_VOLUME_DELTA = {"spring": 0.1}
 
 
 class PartGenTest(unittest.TestCase):
@@ -125,7 +157,7 @@ class PartGenTest(unittest.TestCase):
     def test_kinds(self):
         for kind in ("plate_holes", "plate_pocket", "block_bore", "boss_plate", "stepped_shaft",
                      "grooved_shaft", "tapered_cup", "hex_nut", "hex_nut_m", "flange",
-                     "l_bracket"):
+                     "l_bracket", "elbow", "bent_tube", "spring", "wing"):
             self.assertIn(kind, partgen.KINDS)
 
     def test_one_valid_solid_of_the_true_volume(self):
@@ -140,10 +172,14 @@ class PartGenTest(unittest.TestCase):
                 self.assertEqual(info["kind"], kind)
                 self.assertEqual(info["seed"], seed)
                 expected = volume_from_dims(kind, info["dims"])
-                self.assertAlmostEqual(shape.Volume / expected, 1.0, delta=REL)
+                rel = VOLUME_REL.get(kind, REL)
+                self.assertAlmostEqual(shape.Volume / expected, 1.0, delta=rel)
                 self.assertAlmostEqual(info["volume_analytic"] / expected, 1.0, delta=REL)
                 size = extents_from_dims(kind, info["dims"])
-                b = shape.BoundBox
+                if size is None:
+                    self.assertEqual(kind, "spring")
+                    continue
+                b = shape.optimalBoundingBox()
                 scale = max(size)
                 for got, want in zip((b.XLength, b.YLength, b.ZLength), size):
                     self.assertAlmostEqual(got / scale, want / scale, delta=1e-6)
@@ -189,12 +225,12 @@ class PartGenTest(unittest.TestCase):
                         open(os.path.join(second, name), "rb") as b:
                     self.assertEqual(a.read(), b.read())
 
-    def _check_mesh_file(self, path, volume, bbox):
+    def _check_mesh_file(self, path, volume, bbox, delta=0.03):
         mesh = Mesh.Mesh(path)
         self.assertGreater(mesh.CountFacets, 0)
         self.assertTrue(mesh.isSolid())
         self.assertFalse(mesh.hasNonManifolds())
-        self.assertAlmostEqual(mesh.Volume / volume, 1.0, delta=0.03)
+        self.assertAlmostEqual(mesh.Volume / volume, 1.0, delta=delta)
         b = mesh.BoundBox
         diag = math.dist(bbox[:3], bbox[3:])
         for got, want in zip((b.XMin, b.YMin, b.ZMin, b.XMax, b.YMax, b.ZMax), bbox):
@@ -205,7 +241,7 @@ class PartGenTest(unittest.TestCase):
             return mesh
         tm = trimesh.load(path, force="mesh")
         self.assertTrue(tm.is_watertight)
-        self.assertAlmostEqual(abs(tm.volume) / volume, 1.0, delta=0.03)
+        self.assertAlmostEqual(abs(tm.volume) / volume, 1.0, delta=delta)
         return mesh
 
     def test_export_reloads_closed_of_the_solid_volume(self):
@@ -225,10 +261,11 @@ class PartGenTest(unittest.TestCase):
                         self.assertEqual(json.load(handle), json.loads(json.dumps(doc)))
                     self.assertEqual(doc["volume"], shape.Volume)
                     self.assertEqual(doc["units"], info["units"])
-                    mesh = self._check_mesh_file(stem + ".stl", shape.Volume, doc["bbox"])
+                    mesh = self._check_mesh_file(stem + ".stl", shape.Volume, doc["bbox"],
+                                                 MESH_VOLUME_DELTA.get(kind, 0.03))
                     self.assertEqual(doc["stl_faces"], mesh.CountFacets)
                     if method == "meshpart":  # coarse: an export, not a fine mesh
-                        self.assertLess(mesh.CountFacets, 3000)
+                        self.assertLess(mesh.CountFacets, MAX_EXPORT_FACETS.get(kind, 3000))
                     import Part
 
                     brep = Part.Shape()
