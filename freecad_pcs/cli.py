@@ -81,8 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seeds", type=_positive_int, default=500)
     r.add_argument("--random-seed", type=int, default=0)
     r.add_argument("--features", choices=("body", "part", "sets"), default="body",
-                   help="body: a PartDesign Body of sketches, Pad/Pocket/Revolution/Groove in "
-                        "the composed order (default); part: Part-workbench features with "
+                   help="body: a PartDesign Body of sketches, Pad/Pocket/Revolution/Groove/"
+                        "Helix/Pipe/Loft in the composed order (default); part: "
+                        "Part-workbench features with "
                         "booleans; sets: one feature per enabled set (no composition)")
     r.add_argument("--compare-png", help="PNG of the mesh (unexplained regions red) above the "
                                          "built part")

@@ -349,7 +349,8 @@ class BuildFeaturesCommand:
             "Pixmap": icon_path("PCS_BuildFeatures"),
             "MenuText": "Build features",
             "ToolTip": "Build the analysis's composed model as a PartDesign Body of sketches "
-                       "and Pad / Pocket / Revolution / Groove (or as Part features, or one "
+                       "and Pad / Pocket / Revolution / Groove / Helix / Pipe / Loft (or as "
+                       "Part features, or one "
                        "feature per enabled set); choose the features in the panel",
         }
 

@@ -39,9 +39,11 @@ UNDO_NAME = "PCS Build features"
 MODES = (
     ("body", "PartDesign Body (composed)",
      "The composed model as a PartDesign Body: sketches with Pad / Pocket / Revolution / "
-     "Groove, in the order the composition chose (edit it like a designed part)"),
+     "Groove / Helix / Pipe / Loft, in the order the composition chose (edit it like a "
+     "designed part)"),
     ("part", "Part features (composed)",
-     "The composed model as Part-workbench extrusions and revolutions joined by booleans"),
+     "The composed model as Part-workbench extrusions, revolutions, sweeps and lofts "
+     "joined by booleans"),
     ("sets", "One feature per set (no composition)",
      "One feature for each enabled set (see Choose sets), fused into one part"),
 )

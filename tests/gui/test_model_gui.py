@@ -360,3 +360,53 @@ class TestThread(GuiDocumentTestCase):
         self.assertEqual(len(body.Shape.Solids), 1)
         self.assertAlmostEqual(body.Shape.Volume / abs(mesh_obj.Mesh.Volume), 1.0, delta=0.08)
         save_view(self.doc, "build_helix.png")
+
+
+class TestSweptParts(GuiDocumentTestCase):
+    """A bent tube and half a torus analysed and built from the GUI: a Pipe along its path
+    and a Revolution by half a turn, each one feature of a Body (the PCS sets as features)."""
+
+    def analyse_and_build(self, sample):
+        import Mesh
+
+        from freecad_pcs.engine.samples import make_sample
+        from freecad_pcs.gui.task_analyze import AnalyzePanel
+        from freecad_pcs.gui.task_build import COL_FEATURE, open_build
+
+        s = make_sample(sample)
+        mesh_obj = self.doc.addObject("Mesh::Feature", "Part")
+        mesh_obj.Mesh = Mesh.Mesh([[tuple(map(float, p)) for p in s.mesh.vertices[f]]
+                                   for f in s.mesh.faces])
+        self.doc.recompute()
+        panel = AnalyzePanel(mesh_obj)
+        panel.set_values(seeds=300)
+        analysis = panel.run(sync=True)
+        self.assertIsNotNone(analysis, panel.error)
+        names = [f["name"] for f in model.model_features(analysis)]
+        build = open_build(analysis)
+        self.assertIsNotNone(build)
+        process_events()
+        rows = [build.table.item(r, COL_FEATURE).text() for r in range(build.table.rowCount())]
+        click_task_button("Ok")
+        self.assertFalse(FreeCADGui.Control.activeDialog())
+        (body,) = [o for o in self.doc.Objects if o.TypeId == "PartDesign::Body"]
+        self.assertTrue(body.Shape.isValid())
+        self.assertEqual(len(body.Shape.Solids), 1)
+        return names, rows, body, abs(mesh_obj.Mesh.Volume)
+
+    def test_a_bent_tube_is_a_pipe(self):
+        names, rows, body, volume = self.analyse_and_build("curved_sweep")
+        self.assertEqual(names[0], "Pipe body", names)
+        self.assertIn("Pipe body", rows)
+        (pipe,) = [o for o in body.Group if o.TypeId == "PartDesign::AdditivePipe"]
+        self.assertEqual(pipe.Label, "Pipe body")
+        self.assertIn(pipe.Spine[0], body.Group)  # the path is the Body's (bound or sketched)
+        self.assertAlmostEqual(body.Shape.Volume / volume, 1.0, delta=0.08)
+        save_view(self.doc, "build_pipe.png")
+
+    def test_half_a_torus_is_a_revolution_by_half_a_turn(self):
+        names, rows, body, volume = self.analyse_and_build("torus_arc")
+        self.assertEqual(names, ["Revolution body"])
+        (rev,) = [o for o in body.Group if o.TypeId == "PartDesign::Revolution"]
+        self.assertAlmostEqual(float(rev.Angle), 180.0, delta=3.0)
+        self.assertAlmostEqual(body.Shape.Volume / volume, 1.0, delta=0.03)
