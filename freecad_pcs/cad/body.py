@@ -1155,6 +1155,12 @@ def _prepare(feature, index: int, bid):
     if not loops:
         entry["error"] = "no valid loop" + (f" ({'; '.join(warnings)})" if warnings else "")
         return feature, entry, None
+    if feature["type"] == "pipe":
+        try:
+            plane, loops = pipeloft.squared({**feature, "loops": loops})
+            feature = {**feature, "plane": plane}
+        except (ValueError, KeyError, TypeError, RuntimeError, Part.OCCError) as exc:
+            entry["warnings"].append(f"profile plane kept as given ({exc})")
     if feature["type"] == "loft":
         entry["section_loops"] = []
         for k, sec in enumerate(feature["sections"]):

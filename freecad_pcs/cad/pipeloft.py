@@ -74,6 +74,62 @@ def check_loft(feature: dict) -> None:
             raise PipeLoftError(f"loft section {k + 1}: one loop expected, got {m}")
 
 
+#: A pipe's profile plane is turned square to its path's start when within this angle of it
+#: (degrees); farther off, it is left as drawn.
+SQUARE_DEG = 10.0
+
+
+def squared(feature: dict) -> tuple[dict, list]:
+    """``(plane, loops)`` of a pipe's profile, its normal the path's own start tangent (the
+    B-spline's the spine will be), origin on the path's first point; where the path lies in
+    a plane and the loops are circles, ``xdir`` the normal of that plane (the circles'
+    centres turned with it); else ``xdir`` kept, in the new plane.
+
+    OCC's pipe refused ("BRep_API: command not done") a bent rod in the plane z = 6 whose
+    circle had its seam at 22 or 45 degrees from the path's plane, and built it with the seam
+    at 0 or 90 degrees (measured, FreeCAD 0.20.2); the engine's plane is the tube's first
+    station's, its ``xdir`` wherever the transport put it.
+    """
+    plane, loops = feature["plane"], feature["loops"]
+    pts = geometry.dedupe(geometry.as_array(feature["path"], 3), closed=False)
+    if len(pts) < 2:
+        return plane, loops
+    curve = geometry.path_bspline(pts)
+    t = np.array(tuple(curve.tangent(curve.FirstParameter)[0]), dtype=np.float64)
+    pp = path_plane(pts)
+    if pp is not None:  # drawn in its plane: the tangent too
+        t = t - (t @ np.asarray(pp["normal"], dtype=np.float64)) * np.asarray(pp["normal"])
+    t = t / np.linalg.norm(t)
+    _, x, y, n = geometry.plane_frame(plane)
+    if float(t @ n) < np.cos(np.radians(SQUARE_DEG)):
+        return plane, loops
+    x_new = x - (x @ t) * t
+    circles = all((lp.get("primitive") or {}).get("type") == "circle" for lp in loops)
+    if pp is not None and circles:
+        m = np.asarray(pp["normal"], dtype=np.float64)
+        m = m - (m @ t) * t
+        if np.linalg.norm(m) > 0.5:
+            x_new = m
+    x_new = x_new / np.linalg.norm(x_new)
+    new = {"origin": pts[0].tolist(), "normal": t.tolist(), "xdir": x_new.tolist()}
+    if circles:
+        # the same circles in the new frame: their centres' model points re-expressed
+        o_new = pts[0]
+        y_new = np.cross(t, x_new)
+        o_old = np.asarray(plane["origin"], dtype=np.float64)
+        out = []
+        for lp in loops:
+            prim = dict(lp["primitive"])
+            c = o_old + prim["center2d"][0] * x + prim["center2d"][1] * y - o_new
+            prim["center2d"] = [float(c @ x_new), float(c @ y_new)]
+            q = np.asarray(lp.get("points2d") or [], dtype=np.float64).reshape(-1, 2)
+            P = o_old + q[:, :1] * x + q[:, 1:2] * y - o_new
+            out.append({**lp, "primitive": prim,
+                        "points2d": np.stack([P @ x_new, P @ y_new], axis=1).tolist()})
+        return new, out
+    return new, loops
+
+
 def path_plane(points) -> dict | None:
     """The plane a path lies in (PROFILE plane: origin its first point, xdir its chord),
     or None for a 3D path or a straight one (any plane holds a line: its own sketch is

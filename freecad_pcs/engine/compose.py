@@ -1201,7 +1201,8 @@ def _set_candidates(body, sets) -> list[Candidate]:
     from freecad_pcs.engine.setcands import set_solids
 
     out = []
-    for s in set_solids(sets, body.points, float(np.min(body.grid.step)), body.occ):
+    for s in set_solids(sets, body.points, float(np.min(body.grid.step)), body.occ,
+                          body.slicer):
         c = Candidate("set", s["role"], s["kind"], -1, 0.0, 0.0, [s["sweep"]["loop2d"]], None,
                       s["idx"], f"set {s['set']} ({s['kind']})")
         c.sweep = s["sweep"]

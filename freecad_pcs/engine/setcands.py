@@ -514,11 +514,13 @@ def _resample_closed(q: np.ndarray, n: int) -> np.ndarray:
     return np.stack([np.interp(s, cum, p[:, 0]), np.interp(s, cum, p[:, 1])], axis=1)
 
 
-def set_solids(sets, points: np.ndarray, cell: float, occ: np.ndarray | None = None
-               ) -> list[dict]:
+def set_solids(sets, points: np.ndarray, cell: float, occ: np.ndarray | None = None,
+               slicer=None) -> list[dict]:
     """Each usable set's solid on the grid ``points`` (k, 3) of a body (``cell``: its step;
     ``occ``: which points are inside the mesh, to prolong a sweep, loft or helix to its ends:
-    the sets' sections stop short of the caps, by half a section step or more).
+    the sets' sections stop short of the caps, by half a section step or more; ``slicer``: a
+    :class:`slices.MeshSlicer` of the body, to move a sweep's path onto the mesh's section
+    centroids, :func:`_recentred`).
 
     Returns ``[{"set", "kind", "role", "idx", "sweep"}]``: the set's id and kind, ``"add"``
     or ``"cut"`` by its material, the indices of the points inside, and the FEATURE
@@ -535,7 +537,7 @@ def set_solids(sets, points: np.ndarray, cell: float, occ: np.ndarray | None = N
             continue
         p = st.get("params") or {}
         try:
-            solid, sweep = _solid(kind, p, cell, points, occ)
+            solid, sweep = _solid(kind, p, cell, points, occ, slicer)
         except (KeyError, TypeError, ValueError, ZeroDivisionError, FloatingPointError):
             solid, sweep = None, None
         if solid is None or sweep is None:
@@ -588,8 +590,73 @@ def _grow(make, points, occ, cell):
     return make(tuple(ext))
 
 
-def _solid(kind, p, cell, points=None, occ=None):
+def _recentred(p: dict, slicer, cell: float) -> dict:
+    """A sweep set's params with its path moved onto the mesh's section centroids.
+
+    The set's path is a smoothing spline through its sections' centroids; on a bent rod it ran
+    0.2 mm (median) to 0.5 mm off the rod's centre line (r = 8), and the Pipe left slivers
+    for Pads to fill. Here the mesh is cut across the path every profile size; the loop
+    round each path point gives its area centroid, taken where the loop is the profile's
+    (area within 20 %) and moves the point by less than a quarter of the profile's size (not
+    at a junction with other material), half a profile size or more from the ends (a cut
+    there took in the cap: the sample tube's pipe rippled at its end, IoU 0.944, 0.976 without);
+    the path is the points moved by those offsets.
+    """
+    path = np.asarray(p.get("path") or [], dtype=np.float64)
+    prof = p.get("profile") or {}
+    if len(path) < 3 or not prof.get("closed"):
+        return p
+    q = np.asarray(prof["points2d"], dtype=np.float64)
+    area = abs(loop_area(q))
+    size = float(np.ptp(q, axis=0).max())
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    n = int(min(200, max(3, round(cum[-1] / max(0.5 * size, cell)) + 1)))
+    s_at = np.linspace(0.0, cum[-1], n)
+    P = np.stack([np.interp(s_at, cum, path[:, k]) for k in range(3)], axis=1)
+    T = np.gradient(P, axis=0)
+    T = T / np.maximum(np.linalg.norm(T, axis=1, keepdims=True), 1e-300)
+    off = np.zeros_like(P)
+    moved = 0
+    for i in range(n):
+        if s_at[i] < 0.5 * size or s_at[i] > cum[-1] - 0.5 * size:
+            continue  # near an end a cut may take in the cap
+        loops, _ = slicer.loops(P[i], T[i])
+        x = np.cross(T[i], [1.0, 0.0, 0.0])
+        if np.linalg.norm(x) < 0.5:
+            x = np.cross(T[i], [0.0, 1.0, 0.0])
+        x = x / np.linalg.norm(x)
+        y = np.cross(T[i], x)
+        best = None
+        for lp in loops:
+            uv = np.stack([(lp - P[i]) @ x, (lp - P[i]) @ y], axis=1)
+            a = loop_area(uv)
+            if abs(a) < 0.8 * area or abs(a) > 1.2 * area or not _in_polygon(
+                    np.zeros((1, 2)), uv)[0]:
+                continue
+            c = _centroid(uv)
+            if best is None or np.linalg.norm(c) < np.linalg.norm(best):
+                best = c
+        if best is not None and np.linalg.norm(best) < 0.25 * size:
+            off[i] = best[0] * x + best[1] * y
+            moved += 1
+    if moved < 0.5 * n:
+        return p
+    return {**p, "path": (P + off).tolist()}
+
+
+def _centroid(q: np.ndarray) -> np.ndarray:
+    x, y = q[:, 0], q[:, 1]
+    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    cr = x * yn - xn * y
+    a = 0.5 * cr.sum()
+    return np.array([((x + xn) * cr).sum(), ((y + yn) * cr).sum()]) / (6 * a)
+
+
+def _solid(kind, p, cell, points=None, occ=None, slicer=None):
     if kind == "sweep":
+        if slicer is not None:
+            p = _recentred(p, slicer, cell)
         tube = _grow(lambda e: sweep_tube(p, cell, e), points, occ, cell)
         if tube is None:
             return None, None

@@ -186,3 +186,24 @@ def test_fewest_sections_keeps_what_a_blend_cannot_make():
     bent = [ring(10, z, dx=(3.0 if k == 3 else 0.0)) for k, z in enumerate(np.linspace(0, 50, 6))]
     keep = SC._fewest_sections(bent, 0.01)
     assert 3 in keep and keep[0] == 0 and keep[-1] == 5 and len(keep) < 6
+
+
+def test_the_pipe_path_runs_on_the_tube_centre_line(swept):
+    """The sets' path is a smoothing spline through section centroids; the pipe's is moved
+    onto the mesh's own section centroids: closer to the sample's true centre line."""
+    from scipy.interpolate import BSpline
+    from scipy.spatial import cKDTree
+
+    s, r = swept["curved_sweep"]
+    (comp,) = s.components
+    pr = comp.params
+    true = BSpline(np.asarray(pr["knots"]), np.asarray(pr["control_points"]), pr["degree"])(
+        np.linspace(0, 1, 20000))
+    tree = cKDTree(true)
+    pipe_path = np.asarray(_features(r)[0]["path"])
+    set_path = np.asarray(r.sets[0]["params"]["path"])
+    d_pipe, _ = tree.query(pipe_path[1:-1])  # the ends are prolonged straight
+    d_set, _ = tree.query(set_path)
+    # (measured: 0.059 against 0.090 here; on FreeCAD's bent rod, 0.04 against 0.23)
+    assert np.median(d_pipe) < 0.75 * np.median(d_set)
+    assert np.median(d_pipe) < 0.02 * pr["radius"]

@@ -156,6 +156,27 @@ class TestPipe(Case):
         self.assertFalse(shape.isInside(FreeCAD.Vector(10.0, 0.0, 0.0), 1e-7, False))
         self.assertTrue(shape.isInside(FreeCAD.Vector(10.0, 0.0, 2.5), 1e-7, False))
 
+    def test_a_leaning_profile_with_its_seam_askew_builds(self):
+        """The engine's profile plane is its first station's: a little off the path's start
+        tangent, its x axis anywhere round it. OCC refused such a rod (seam 45 degrees from
+        the path's plane, 0.4 degrees of lean); squared to the path, seam in or across the
+        path's plane, it builds, and the profile stays where it was."""
+        path = [[p[0], p[1], 6.0] for p in arc_path(bend=25.0, straight=40.0)]
+        ft = pipe(path, r=6.0)
+        lean = math.radians(0.4)
+        ft["plane"]["normal"] = [math.cos(lean), math.sin(lean), 0.0]
+        ft["plane"]["xdir"] = [0.0, math.sqrt(0.5), math.sqrt(0.5)]
+        ft["loops"] = [circle(6.0)]
+        out = self.build([ft])
+        f = out["features"][0]
+        self.assertTrue(f["ok"], f)
+        self.assertNear(self.solid(out).Volume, math.pi * 36.0 * path_length(path), 0.01,
+                        "tube")
+        sk = f["sketch"]
+        self.assertLess((sk.Placement.Base - FreeCAD.Vector(*path[0])).Length, 1e-9)
+        n = sk.Placement.Rotation.multVec(FreeCAD.Vector(0, 0, 1))
+        self.assertLess(n.getAngle(FreeCAD.Vector(1, 0, 0)), 1e-6)  # square to the path
+
     def test_redesign_the_wire(self):
         path = arc_path()
         out = self.build([pipe(path)])
