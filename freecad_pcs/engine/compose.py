@@ -1093,8 +1093,9 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
     sets : list of SET dicts, optional (their directions join the candidate directions)
     params : ComposeParams, optional
     cancel : callable() -> bool, optional; checked between bodies and directions
-    extra_directions : iterable of ``(direction (3,), source str)``, optional
-        More candidate directions (the sections of a residual region).
+    extra_directions : iterable of ``(direction (3,), source str[, points (k, 3)])``, optional
+        More candidate directions (the sections of a residual region); with points (where
+        its sections are), only for the bodies whose box holds one of them.
     residual : list, optional
         Filled with one ``(k, 3)`` array per body: the grid points where the model and the
         mesh disagree (for a residual round of sections).
@@ -1143,8 +1144,10 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
             bodies_out.append({"id": bi, "features": [], "iou": 0.0,
                                "note": "no enclosed volume found"})
             continue
-        # a residual round's own directions first: they are why the round runs
-        extra = list(extra_directions or ()) + set_directions(sets)
+        # a residual round's own directions first: they are why the round runs; each only
+        # for the bodies its sections lie in (when it says where they are)
+        extra = [e[:2] for e in (extra_directions or ()) if _near_body(e, body)] + \
+            set_directions(sets)
         dirs = candidate_directions(body.fn, body.fa, extra, params.max_directions)
         cands = []
         dir_objs = []
@@ -1194,6 +1197,16 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
     return {"version": 1, "bodies": bodies_out,
             "iou": float(total_inter / total_union) if total_union else 0.0,
             "params": params.as_dict(), "seconds": time.perf_counter() - t_start}
+
+
+def _near_body(item, body) -> bool:
+    """Whether an extra direction ``(d, source[, points (k, 3)])`` concerns ``body``: no
+    points given, or one of them within 2 % of its diagonal of its box."""
+    if len(item) < 3 or item[2] is None or not len(item[2]):
+        return True
+    pad = 0.02 * body.diag
+    pts = np.asarray(item[2], dtype=np.float64).reshape(-1, 3)
+    return bool(np.any(np.all((pts >= body.lo - pad) & (pts <= body.hi + pad), axis=1)))
 
 
 def _set_candidates(body, sets) -> list[Candidate]:

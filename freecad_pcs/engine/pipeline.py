@@ -395,7 +395,7 @@ def _compose(result, model, raw, params, clock) -> None:
 
 def _residual_directions(model, residual, params, round_no, cancel):
     """Sweep directions found by sections seeded where the model disagrees with the mesh:
-    ``([(direction, source)], number of region faces)``."""
+    ``([(direction, source, centres of its sections (k, 3))], number of region faces)``."""
     from scipy.spatial import cKDTree
 
     from freecad_pcs.engine.sections import compute_sections
@@ -413,7 +413,8 @@ def _residual_directions(model, residual, params, round_no, cancel):
                          roi_faces=faces.tolist())
     secs = compute_sections(model, seeds, params.sections, cancel=cancel,
                             workers=params.workers)
-    normals = np.array([s.normal for s in secs if s.closed or len(s.points) >= 6])
+    used = [s for s in secs if s.closed or len(s.points) >= 6]
+    normals = np.array([s.normal for s in used])
     out = []
     if len(normals):
         rest = np.ones(len(normals), dtype=bool)
@@ -426,7 +427,11 @@ def _residual_directions(model, residual, params, round_no, cancel):
             m = normals[members]
             m = m * np.sign(m @ m[0])[:, None]
             d = m.mean(axis=0)
-            out.append((d / np.linalg.norm(d), f"residual round {round_no + 1}"))
+            # with where its sections are: a direction found at one body is not another's
+            # (the counter's five screws sliced across along the disc's, 780 splits each)
+            where = np.array([np.asarray(used[i].points, dtype=float).mean(axis=0)
+                              for i in members])
+            out.append((d / np.linalg.norm(d), f"residual round {round_no + 1}", where))
             rest[members] = False
             if len(out) >= 3:
                 break

@@ -284,6 +284,37 @@ def test_residual_directions_are_not_crowded_out_by_set_directions():
     assert any("residual round 1" in s for s in sources)
 
 
+def test_a_residual_direction_goes_to_the_body_its_sections_are_in():
+    """Two blocks 100 apart: a residual direction found at the first is the first's only (the
+    counter's screws were sliced along its disc's residual directions: 40 % of its stage)."""
+    a = trimesh.creation.box((10, 10, 10))
+    b = trimesh.creation.box((10, 10, 10))
+    b.apply_translation([100.0, 0.0, 0.0])
+    both = trimesh.util.concatenate([a, b])
+    v, f = compose.prepare_for_compose(both.vertices, both.faces)
+    d = np.array([1.0, -1.0, 0.5]) / 1.5
+    at_a = np.array([[1.0, 2.0, 0.0], [-2.0, 1.0, 3.0]])
+    m = compose.compose(v, f, extra_directions=[(d, "residual round 1", at_a)])
+    sources = [[x["source"] for x in bd["directions"]] for bd in m["bodies"]]
+    def x_of(bd):  # the first loop's centre, in the model (on its plane: a face of the box)
+        ft = bd["features"][0]
+        pl = ft["plane"]
+        o, n, xd = (np.asarray(pl[k], dtype=float) for k in ("origin", "normal", "xdir"))
+        q = np.asarray(ft["loops"][0]["points2d"], dtype=float)
+        u, w = 0.5 * (q.min(axis=0) + q.max(axis=0))
+        return float((o + u * xd + w * np.cross(n, xd))[0])
+
+    centres = [x_of(bd) for bd in m["bodies"]]
+    assert abs(abs(centres[0] - centres[1]) - 100.0) < 1e-6  # one body each
+    first, second = (0, 1) if centres[0] < centres[1] else (1, 0)
+    assert any("residual round 1" in s for s in sources[first])
+    assert not any("residual round 1" in s for s in sources[second])
+    # without points it is everyone's, as before
+    m = compose.compose(v, f, extra_directions=[(d, "residual round 1")])
+    assert all(any("residual round 1" in s for s in [x["source"] for x in bd["directions"]])
+               for bd in m["bodies"])
+
+
 def test_agreement_counts_overlapping_bodies_as_their_union():
     # regression (review): every shell was combined by parity, so two overlapping solids
     # cancelled where they meet
