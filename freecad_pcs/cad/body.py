@@ -451,12 +451,14 @@ def _solid_volume(shape) -> float:
 
 
 def _result_error(obj, before: float, role: str, single: bool,
-                  check_valid: bool = True) -> str | None:
+                  check_valid: bool = True, measured: dict | None = None) -> str | None:
     """Why ``obj`` did not recompute to a good solid (volume changed by ``role``), or None.
 
     ``check_valid=False`` leaves out OCC's full shape check (``Shape.isValid``), which costs
     more than the boolean itself on a many-faced solid (3.4 s a feature on the rocker arm):
-    a Body checks its tip once at the end instead (:func:`_drop_invalid`).
+    a Body checks its tip once at the end instead (:func:`_drop_invalid`). ``measured``, when
+    given, receives the shape's ``"volume"`` (OCC integrates it anew at every call: 50 ms
+    on the rocker arm's Body, three times a feature before).
     """
     if not obj.isValid():
         status = obj.getStatusString() if hasattr(obj, "getStatusString") else "invalid"
@@ -471,11 +473,14 @@ def _result_error(obj, before: float, role: str, single: bool,
             return "no solid"
         if single and len(shape.Solids) != 1:
             return f"{len(shape.Solids)} solids"
-        if any(s.Volume <= 0 for s in shape.Solids):
+        vols = [float(s.Volume) for s in shape.Solids]
+        if any(v <= 0 for v in vols):
             return "a solid of volume <= 0 (inside out)"
-        after = _solid_volume(shape)
+        after = sum(vols)
     except (RuntimeError, Part.OCCError) as exc:
         return f"shape error: {exc}"
+    if measured is not None:
+        measured["volume"] = after
     tol = VOLUME_TOLERANCE * max(before, after)
     if role == "add" and not after > before + tol:
         return "adds no volume"
@@ -650,10 +655,11 @@ def _body_feature(doc, body, feature, loops, entry, volume, tip):
         _orient_helix(doc, obj, feature, loops, entry)
     if kind == "revolve" and obj.isValid() and float(feature.get("angle", 360.0)) < 360.0:
         _orient_revolve(doc, obj, "Reversed", feature, loops, entry)
-    error = _result_error(obj, volume, role, single=True, check_valid=False)
+    measured = {}
+    error = _result_error(obj, volume, role, single=True, check_valid=False, measured=measured)
     after = None
     if error is None:
-        after = _solid_volume(obj.Shape)
+        after = measured["volume"]
         error = _pieces_error(obj, tip, role, volume, after)
     if error is None:
         for o in [sk] + [a for a in entry.get("made", []) if a.TypeId.startswith("Sketcher")]:
@@ -1033,13 +1039,14 @@ def _part_feature(doc, feature, loops, entry, current, volume):
     if error is not None:
         error = f"tool: {error}"
     else:
-        error = _result_error(result, volume, role, single=False)
+        measured = {}
+        error = _result_error(result, volume, role, single=False, measured=measured)
     if error is None:
         entry.update(object=result, ok=True)
         for obj in (sk, tool, current, *entry.get("aux", [])):
             if obj is not None and obj is not result:
                 obj.Visibility = False
-        return result, _solid_volume(result.Shape)
+        return result, measured["volume"]
     _remove(doc, made)
     entry.update(sketch=None, tool=None, aux=[], object=None, error=error)
     if current is not None:
