@@ -1122,10 +1122,24 @@ def build_model(doc, model: dict, mode: str = "body", name: str = "PcsPart",
         feats = (bdata.get("features") if isinstance(bdata, dict) else None) or []
         entries = [_prepare(feature, k, bid) for k, feature in enumerate(feats)]
         features.extend(e for _, e, _ in entries)
-        if mode == "body":
-            result = _build_body(doc, label, entries, on_feature)
-        else:
-            result = _build_part(doc, label, entries, on_feature)
+        build = _build_body if mode == "body" else _build_part
+        result = build(doc, label, entries, on_feature)
+        alt = (bdata.get("alternative") or {}).get("features") if isinstance(bdata, dict) \
+            else None
+        if alt and not _has_solid(result):
+            # the composition's alternative without the sets' sweeps (model.md): OCC refused
+            # them (a noisy scan's loft), the user still gets the part
+            _remove_result(doc, result)
+            note = (f"the body's features gave no solid; built its alternative of {len(alt)} "
+                    "features without sweeps instead")
+            for _, e, _ in entries:
+                e["warnings"].append(note)
+            FreeCAD.Console.PrintWarning(f"PCS model: body {bid}: {note}\n")
+            alt_entries = [_prepare(feature, len(feats) + k, bid)
+                           for k, feature in enumerate(alt)]
+            features.extend(e for _, e, _ in alt_entries)
+            result = build(doc, label, alt_entries, on_feature)
+            entries = entries + alt_entries
         bodies.append(result)
         for _, entry, _ in entries:
             if entry["error"]:
@@ -1141,6 +1155,28 @@ def build_model(doc, model: dict, mode: str = "body", name: str = "PcsPart",
         for key in ("tool", "aux", "made", "section_loops"):
             entry.pop(key, None)
     return {"bodies": bodies, "features": features, "shape": Part.Compound(solids)}
+
+
+def _has_solid(result) -> bool:
+    try:
+        return result is not None and not result.Shape.isNull() and bool(result.Shape.Solids)
+    except (RuntimeError, Part.OCCError):
+        return False
+
+
+def _remove_result(doc, result) -> None:
+    """Remove a body's result: a PartDesign Body with everything in it, or nothing (a Part
+    build that made no result has removed its tools already)."""
+    if result is None:
+        return
+    try:
+        group = list(getattr(result, "Group", []) or [])
+    except (RuntimeError, ReferenceError):
+        group = []
+    for obj in reversed(group):
+        _remove(doc, [obj], result)
+    _remove(doc, [result])
+    _recompute(doc)
 
 
 def _prepare(feature, index: int, bid):

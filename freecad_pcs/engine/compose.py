@@ -1174,8 +1174,19 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
             own = _set_candidates(body, sets) if params.set_features else []
             if cache is not None:
                 cache[set_key] = own
+        seq, score, state = select_features(cands + own, body.occ, params, costs[bi])
+        alt = None
+        if own and any(cands_k >= len(cands) for cands_k, _, _ in seq):
+            # the greedy selection takes a set's solid first when it gains most, and may be
+            # stuck with it. The selection without the sets too: the better one by agreement
+            # less the cost of its features is the model, the other (when it has no set) is
+            # kept as the body's alternative, for the builder should OCC refuse a sweep (a
+            # noisy scan's loft through crossing sections)
+            alt = select_features(cands, body.occ, params, costs[bi])
+            if alt[1] - costs[bi] * len(alt[0]) > score - costs[bi] * len(seq):
+                seq, score, state = alt
+                alt = None
         cands += own
-        seq, score, state = select_features(cands, body.occ, params, costs[bi])
         if residual is not None:
             residual.append(body.points[state != body.occ])
         memo = cache.setdefault("loops", {}) if cache is not None else None
@@ -1194,6 +1205,14 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
                                            "source": dd["source"]} for dd in dirs],
                            "candidates": len(cands), "design_intent": intent,
                            "grid": list(body.grid.shape)})
+        if alt is not None and alt[0]:
+            alt_feats = _designer_form(alt[0], cands, dir_objs, body, params, memo)
+            if params.snap:
+                snap_features(alt_feats, body.diag, params.snap_tol)
+            for ft in alt_feats:
+                ft["id"] = fid
+                fid += 1
+            bodies_out[-1]["alternative"] = {"features": alt_feats, "iou": float(alt[1])}
     return {"version": 1, "bodies": bodies_out,
             "iou": float(total_inter / total_union) if total_union else 0.0,
             "params": params.as_dict(), "seconds": time.perf_counter() - t_start}

@@ -32,7 +32,7 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
-from freecad_pcs.engine.slices import Raster, contour_loops, loop_area
+from freecad_pcs.engine.slices import Raster, contour_loops, loop_area, self_intersects
 
 #: A set revolves by less than this (degrees) to be a candidate here (a full one is
 #: :meth:`compose._Direction.revolve_candidates`'s).
@@ -281,10 +281,18 @@ def loft_tube(params: dict, cell: float, ext=(0.0, 0.0), thin: float = 0.0) -> T
     profs = [p for p in params.get("profiles") or [] if p.get("closed")]
     if len(profs) < 2 or len(profs) != len(params.get("profiles") or []):
         return None
+    # every plane's normal along the loft (a section's normal the other way round makes its
+    # counter-clockwise loop a clockwise one for its neighbours: an inside-out loft)
+    frames = [_plane(pr) for pr in profs]
+    starts = [np.asarray(pr["points2d"], dtype=np.float64) for pr in profs]
+    along = (frames[-1][0] + starts[-1].mean(axis=0) @ np.stack(frames[-1][1:3])) - (
+        frames[0][0] + starts[0].mean(axis=0) @ np.stack(frames[0][1:3]))
+    for k, (o, x, y, n) in enumerate(frames):
+        if n @ along < 0:
+            frames[k] = (o, x, -y, -n)
+            starts[k] = starts[k] * np.array([1.0, -1.0])
     rings, flat = [], []
-    for pr in profs:
-        o, x, y, _ = _plane(pr)
-        q = np.asarray(pr["points2d"], dtype=np.float64)
+    for (o, x, y, _), q in zip(frames, starts):
         if loop_area(q) < 0:  # counter-clockwise in its plane, as every other
             q = q[::-1]
         if not rings:
@@ -304,7 +312,6 @@ def loft_tube(params: dict, cell: float, ext=(0.0, 0.0), thin: float = 0.0) -> T
             ring, q = np.roll(ring, -shift, axis=0), np.roll(q, -shift, axis=0)
         rings.append(ring)
         flat.append(q)
-    frames = [_plane(pr) for pr in profs]
     keep = _fewest_sections(rings, thin) if thin > 0 else list(range(len(rings)))
     rings, flat, frames = ([a[k] for k in keep] for a in (rings, flat, frames))
     centres, Ts, Xs, Ys, polys = [], [], [], [], []
@@ -683,10 +690,16 @@ def _solid(kind, p, cell, points=None, occ=None, slicer=None):
                 tube = thin
         if tube is None:
             return None, None
-        secs = []
-        for plane, q in tube.sections:
-            # resampled from the matched start: the sections' points correspond
-            secs.append({"plane": plane, "loop2d": _resample_closed(q, LOFT_POINTS)})
+        secs = None
+        for n_pts in (LOFT_POINTS, LOFT_POINTS // 2):
+            # resampled from the matched start: the sections' points correspond; fewer where
+            # a noisy section would cross itself (a scanned airfoil's thin tail)
+            secs = [{"plane": plane, "loop2d": _resample_closed(q, n_pts)}
+                    for plane, q in tube.sections]
+            if not any(self_intersects(sc["loop2d"]) for sc in secs):
+                break
+        else:
+            return None, None
         return tube, {"type": "loft", "plane": secs[0]["plane"], "loop2d": secs[0]["loop2d"],
                       "sections": secs[1:], "corner": tube.corner}
     if kind == "revolve":

@@ -305,3 +305,38 @@ class TestPartialRevolution(Case):
 
     def test_part_mode(self):
         self.check(self.build([arc_revolve(120.0)], mode="part"), 120.0)
+
+
+class TestAlternative(Case):
+    """A body whose sweeps give no solid is built from its alternative (the composition
+    without the sets' features, MODEL ``bodies[i]["alternative"]``)."""
+
+    def model(self):
+        bad = loft()
+        bad["sections"][0]["loops"] = [{"points2d": [[0, 0], [1, 0]], "primitive": None}]
+        alt = block(fid=7)
+        return {"version": 1, "bodies": [{"id": 0, "features": [bad], "iou": 0.9,
+                                          "alternative": {"features": [alt], "iou": 0.8}}]}
+
+    def check(self, mode):
+        out = body.build_model(self.doc, self.model(), mode=mode)
+        feats = out["features"]
+        self.assertEqual([f["ok"] for f in feats], [False, True], feats)
+        self.assertIn("alternative", " ".join(feats[0]["warnings"]))
+        self.assertEqual(feats[1]["id"], 7)
+        self.assertNear(self.solid(out).Volume, 60 * 40 * 10, 1e-9, "the alternative's block")
+        bodies = [o for o in self.doc.Objects if o.TypeId == "PartDesign::Body"]
+        self.assertEqual(len(bodies), 1 if mode == "body" else 0)
+
+    def test_body_mode(self):
+        self.check("body")
+
+    def test_part_mode(self):
+        self.check("part")
+
+    def test_a_good_body_keeps_its_features(self):
+        m = self.model()
+        m["bodies"][0]["features"] = [loft()]
+        out = body.build_model(self.doc, m)
+        self.assertEqual([f["ok"] for f in out["features"]], [True])
+        self.assertNear(self.solid(out).Volume, frustum(20.0, 10.0, 5.0), 0.005, "the loft")
