@@ -207,3 +207,22 @@ def test_the_pipe_path_runs_on_the_tube_centre_line(swept):
     # (measured: 0.059 against 0.090 here; on FreeCAD's bent rod, 0.04 against 0.23)
     assert np.median(d_pipe) < 0.75 * np.median(d_set)
     assert np.median(d_pipe) < 0.02 * pr["radius"]
+
+
+def test_a_model_with_a_sweep_carries_its_alternative(swept):
+    """Where the model uses a set's solid, the selection without the sets is kept beside it
+    (the builder's fallback), itself without sets, and worse by the objective."""
+    _, r = swept["curved_sweep"]
+    b = r.model["bodies"][0]
+    alt = b["alternative"]
+    assert alt["features"] and all(f["type"] in ("extrude", "revolve") for f in alt["features"])
+    cost = ComposeParams().feature_cost
+    assert alt["iou"] - cost * len(alt["features"]) < b["iou"] - cost * len(b["features"])
+    ids = [f["id"] for f in b["features"]] + [f["id"] for f in alt["features"]]
+    assert len(set(ids)) == len(ids)
+    # the half torus uses its set too; the tee, whose sets are extrusions, has none
+    _, r2 = swept["torus_arc"]
+    assert "alternative" in r2.model["bodies"][0]
+    s = make_sample("tee")
+    r3 = _analyse(s.mesh)
+    assert all("alternative" not in bd for bd in r3.model["bodies"])
