@@ -36,6 +36,10 @@ log = logging.getLogger(__name__)
 
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT = 0, 1, 2
 
+#: How far OCC's volume of the part may fall below its tessellation's before the
+#: tessellation's is reported instead (:func:`_report`).
+VOLUME_DISAGREES = 0.05
+
 #: Environment variable naming the job file of a freecadcmd run.
 JOB_ENV = "PCS_HEADLESS_JOB"
 
@@ -679,14 +683,35 @@ def _build_model_guarded(doc, model: dict, mode: str, job: dict, warnings: list)
     return out
 
 
+def reported_volume(occ: float, tess: float | None) -> tuple[float, str | None]:
+    """``(volume, warning or None)`` of the part: OCC's, or its tessellation's when OCC's is
+    more than :data:`VOLUME_DISAGREES` below it. A chordal tessellation lies within its
+    tolerance of the faces, so OCC's volume far below it is OCC's error (a loft through eight
+    sections: 14 % low); the other way round it may be the chords'."""
+    if tess and tess > (1.0 + VOLUME_DISAGREES) * occ:
+        return float(tess), (f"OCC gives the part a volume of {occ:.6g}, its tessellation "
+                             f"{tess:.6g}: the tessellation's is reported (OCC integrates some "
+                             "swept faces poorly)")
+    return float(occ), None
+
+
 def _agreement(mesh_obj, shape) -> dict:
     """The engine's agreement figures between the mesh and the built part's tessellation."""
     from freecad_pcs.cad import deviation, objects
     from freecad_pcs.engine.occupancy import agreement
 
+    import numpy as np
+
     mv, mf = objects.mesh_arrays(mesh_obj)
     sv, sf = deviation.shape_triangles(shape)
-    return agreement(mv, mf, sv, sf), (mv, mf, sv, sf)
+    agree = agreement(mv, mf, sv, sf)
+    # the part's volume from this tessellation: OCC's integration (Shape.Volume) is wrong on
+    # some high-degree swept faces (a loft through eight sections: 14 % low)
+    if len(sf):
+        tri = np.asarray(sv, dtype=np.float64)[np.asarray(sf)]
+        agree["model_volume"] = abs(float(np.einsum(
+            "ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum()) / 6.0)
+    return agree, (mv, mf, sv, sf)
 
 
 def _extras(extras, analysis, set_objs, built, shape, warnings, model_built=None):
@@ -803,6 +828,10 @@ def _report(job, result, set_objs, built, shape, agree, timings, warnings,
         part = {"volume": float(shape.Volume), "area": float(shape.Area),
                 "solids": len(shape.Solids), "valid": bool(shape.isValid()),
                 "bbox": [bb.XMin, bb.YMin, bb.ZMin, bb.XMax, bb.YMax, bb.ZMax]}
+        volume, note = reported_volume(part["volume"], (agree or {}).get("model_volume"))
+        if note:
+            part["volume_occ"], part["volume"] = part["volume"], volume
+            warnings.append(note)
         if built.get("fused") is not None:
             part["object"] = built["fused"].Label
         elif model_built is not None:
@@ -811,7 +840,8 @@ def _report(job, result, set_objs, built, shape, agree, timings, warnings,
     if model_built is not None:
         gains = {}
         for bd in (result.get("model") or {}).get("bodies", []):
-            for ft in bd.get("features", []):
+            alt = (bd.get("alternative") or {}).get("features", [])
+            for ft in list(bd.get("features", [])) + list(alt):
                 gains[(bd.get("id"), ft.get("id"))] = ft
         features = []
         for entry in model_built["features"]:

@@ -340,3 +340,28 @@ class TestAlternative(Case):
         out = body.build_model(self.doc, m)
         self.assertEqual([f["ok"] for f in out["features"]], [True])
         self.assertNear(self.solid(out).Volume, frustum(20.0, 10.0, 5.0), 0.005, "the loft")
+
+
+class TestReportedVolume(Case):
+    def test_the_tessellation_corrects_a_low_occ_volume(self):
+        from freecad_pcs import headless
+
+        self.assertEqual(headless.reported_volume(100.0, 101.0), (100.0, None))
+        self.assertEqual(headless.reported_volume(100.0, 90.0), (100.0, None))  # chords
+        self.assertEqual(headless.reported_volume(100.0, None), (100.0, None))
+        vol, note = headless.reported_volume(7831.0, 9080.0)
+        self.assertEqual(vol, 9080.0)
+        self.assertIn("7831", note)
+
+    def test_agreement_measures_the_tessellation_volume(self):
+        import Mesh
+        import Part
+
+        from freecad_pcs import headless
+
+        box = Part.makeBox(10, 20, 30)
+        mesh_obj = self.doc.addObject("Mesh::Feature", "M")
+        mesh_obj.Mesh = Mesh.Mesh(box.tessellate(0.1))
+        agree, _ = headless._agreement(mesh_obj, box)
+        self.assertAlmostEqual(agree["model_volume"], 6000.0, places=6)
+        self.assertGreater(agree["iou"], 0.99)
