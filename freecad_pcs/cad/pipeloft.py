@@ -186,6 +186,9 @@ def make_spine(doc, feature: dict, name: str, body=None):
             geo = sk.addGeometry(Part.LineSegment(geometry.vec(q[0]), geometry.vec(q[-1])),
                                  False)
         else:
+            drawn = _draw_segmented(sk, q)
+            if drawn:
+                return sk, [f"Edge{k + 1}" for k in range(len(sk.Shape.Edges))], made
             geo = sk.addGeometry(geometry.interpolate_bspline(q, closed=False), False)
         try:
             import Sketcher
@@ -207,6 +210,47 @@ def make_spine(doc, feature: dict, name: str, body=None):
     binder.Support = [(path, ("Edge1",))]
     doc.recompute()
     return binder, ["Edge1"], made
+
+
+#: RMS a path's lines and arcs may leave, relative to its size (:func:`_draw_segmented`).
+PATH_TOLERANCE = 1e-3
+
+
+def _draw_segmented(sk, q: np.ndarray) -> bool:
+    """Draw a planar path as lines and arcs (``segment.segment_path``), tangent where they
+    run smoothly, with their lengths and radii as the sketch's dimensions, as a designer
+    draws a bent rod's path; False (nothing drawn) when no short chain fits or the solver
+    refuses it."""
+    from freecad_pcs.cad import sketch
+    from freecad_pcs.engine.segment import segment_path
+
+    size = float(np.linalg.norm(np.ptp(q, axis=0)))
+    prim = segment_path(q, PATH_TOLERANCE * size)
+    if prim is None or len(prim["segments"]) < 2:
+        return False
+    n_geo = len(sk.Geometry)
+    try:
+        drawn = sketch.fill_sketch(sk, {"closed": False, "points2d": q.tolist(),
+                                        "primitive": prim, "bspline": None},
+                                   constrain=True, complete=True)
+    except Exception:  # noqa: BLE001 - the B-spline then
+        drawn = "failed"
+    if drawn != "failed" and not drawn.endswith("+free"):
+        # the legs' lengths: the dimensions left free by the chain's own constraints
+        names = iter(["Length", "Length 2", "Length 3", "Length 4"])
+        for k in range(n_geo, len(sk.Geometry)):
+            if sketch.sketch_status(sk)["fully_constrained"]:
+                break
+            g = sk.Geometry[k]
+            if type(g).__name__ == "LineSegment":
+                sketch._try(sk, (next(names, None), "Distance", k, float(g.length())),
+                            sketch._endpoints(sk), size)
+        sk.recompute()
+        if len(sk.Shape.Wires) == 1 and not sk.Shape.Wires[0].isClosed():
+            return True
+    for k in reversed(range(n_geo, len(sk.Geometry))):
+        sk.delGeometry(k)
+    return False
 
 
 def _is_line(pts: np.ndarray) -> bool:

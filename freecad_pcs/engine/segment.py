@@ -963,3 +963,100 @@ def segment_loop(points2d, closed: bool = True, tol: float | None = None) -> dic
     if n_vertex <= MAX_SEGMENTS_EXACT:
         return _finish(vertex["segments"], p, TANGENT_DEG[0])
     return None
+
+
+def segment_path(points2d, tol: float) -> dict | None:
+    """Lines and arcs fitted to an open planar path (a pipe's): ``{"type": "polygon",
+    "segments": [SEG, ...], "name": "path", "fit_error"}`` as :func:`segment_loop`'s, the chain
+    open (its first segment starts at the path's start, projected, and its last ends at its
+    end), or None when no chain of at most :data:`MAX_SEGMENTS` pieces is within ``tol``
+    (RMS) of every piece.
+
+    The dense method without the wrap: the fewest pieces by dynamic programming over the
+    path's points (each piece a line or an arc within ``tol``), carriers fitted to each, joined
+    where consecutive carriers meet (a line into an arc at its tangent point when they meet
+    within :data:`TANGENT_DEG`).
+    """
+    p = np.asarray(points2d, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 2 or len(p) < 2 or not np.all(np.isfinite(p)):
+        return None
+    size = float(np.linalg.norm(p.max(axis=0) - p.min(axis=0)))
+    if not size > 0 or not tol > 0:
+        return None
+    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    n = int(min(400, max(2 * MIN_PIECE_POINTS, round(cum[-1] / (0.005 * size)))))
+    s = np.linspace(0.0, cum[-1], n)
+    q = np.stack([np.interp(s, cum, p[:, 0]), np.interp(s, cum, p[:, 1])], axis=1)
+    mu = q.mean(axis=0)
+    qn = (q - mu) / size
+    pre = _prefix(qn)
+    # pieces (a, k): points a .. a + k, a + k <= n - 1
+    a_idx = np.arange(n)[:, None]
+    k_idx = np.arange(n)[None, :]
+    ok = a_idx + k_idx <= n - 1
+    lo = np.broadcast_to(a_idx, (n, n))
+    hi = np.minimum(a_idx + k_idx + 1, n)
+    sums = pre.T[:, hi] - pre.T[:, lo]
+    line_rms, arc_rms = _piece_costs(sums, MAX_ARC_RADIUS)
+    t = tol / size
+    is_line = line_rms <= t
+    cost = np.where(is_line, line_rms, arc_rms)
+    valid = ok & (cost <= t) & (k_idx >= MIN_PIECE_POINTS - 1)
+    sse = np.where(valid, cost, 0.0) ** 2 * (k_idx + 1)
+    unit2 = t * t
+    score = np.full(n, np.inf)
+    prev = np.full(n, -1)
+    score[0] = 0.0
+    for j in range(1, n):
+        i = np.arange(j)
+        good = valid[i, j - i] & np.isfinite(score[:j])
+        if not good.any():
+            continue
+        cand = np.flatnonzero(good)
+        total = score[cand] + PIECE_PENALTY + sse[cand, j - cand] / unit2
+        b = int(np.argmin(total))
+        score[j], prev[j] = total[b], cand[b]
+    if not np.isfinite(score[n - 1]):
+        return None
+    pieces, j = [], n - 1
+    while j > 0:
+        i = int(prev[j])
+        pieces.append((i, j, "line" if is_line[i, j - i] else "arc"))
+        j = i
+    pieces = pieces[::-1]
+    if len(pieces) > MAX_SEGMENTS:
+        return None
+    carriers = [_carrier(kind, q[i:j + 1]) for i, j, kind in pieces]
+    joins = [_junction(carriers[k], carriers[k + 1], size, TANGENT_DEG[1])
+             for k in range(len(carriers) - 1)]
+    if any(x is None or not np.all(np.isfinite(x)) for x in joins):
+        return None
+    ends = [_on_carrier(carriers[0], q[0]), _on_carrier(carriers[-1], q[-1])]
+    points = [ends[0]] + [np.asarray(x, dtype=float) for x in joins] + [ends[1]]
+    segments = []
+    for k, car in enumerate(carriers):
+        a, b = points[k], points[k + 1]
+        if np.linalg.norm(b - a) <= 1e-9 * size:
+            return None
+        segments.append(_line(a, b) if car[0] == "line" else _arc(a, b, car[1], car[2],
+                                                                     car[4]))
+    for k in range(len(segments) - 1):
+        segments[k]["end"] = list(segments[k + 1]["start"])
+        segments[k]["tangent"] = bool(_join_angle(segments[k], segments[k + 1])
+                                      <= TANGENT_DEG[1])
+    segments[-1]["tangent"] = False
+    err = float(np.sqrt(np.mean(_segment_distances(q, segments) ** 2)))
+    if err > 2 * tol:
+        return None
+    return {"type": "polygon", "segments": segments, "name": "path", "fit_error": err}
+
+
+def _on_carrier(car, x) -> np.ndarray:
+    """``x`` projected on a carrier (its line, or its circle)."""
+    x = np.asarray(x, dtype=float)
+    if car[0] == "line":
+        return car[1] + ((x - car[1]) @ car[2]) * car[2]
+    d = x - car[1]
+    r = float(np.linalg.norm(d))
+    return car[1] + d * (car[2] / r) if r > 0 else x

@@ -474,3 +474,32 @@ def test_repeated_end_point_is_dropped():
     p = rounded_rectangle(60.0, 40.0, 8.0, 3)
     a, b = segment_loop(p), segment_loop(np.vstack([p, p[:1]]))
     assert kinds(a) == kinds(b)
+
+
+def test_an_open_path_of_lines_and_an_arc():
+    """segment_path: a line 45 along x, a quarter arc of radius 39, a line 20 along y, with
+    noise: three pieces, tangent joins, the radius and the legs back; a wiggle no chain fits
+    within the tolerance gives None."""
+    import math
+
+    from freecad_pcs.engine.segment import segment_path
+
+    rng = np.random.default_rng(0)
+    pts = [(x, 0.0) for x in np.linspace(0, 45, 20)]
+    pts += [(45 + 39 * math.sin(t), 39 * (1 - math.cos(t)))
+            for t in np.linspace(0, math.pi / 2, 30)[1:]]
+    pts += [(84.0, 39.0 + y) for y in np.linspace(0, 20, 10)[1:]]
+    p = np.array(pts) + rng.normal(0, 0.02, (len(pts), 2))
+    r = segment_path(p, 0.1)
+    assert [s["type"] for s in r["segments"]] == ["line", "arc", "line"]
+    assert [s["tangent"] for s in r["segments"]] == [True, True, False]
+    assert abs(r["segments"][1]["radius"] - 39.0) < 0.2
+    assert np.allclose(r["segments"][0]["start"], [0, 0], atol=0.1)
+    assert np.allclose(r["segments"][-1]["end"], [84, 59], atol=0.1)
+    length = np.linalg.norm(np.subtract(r["segments"][0]["end"], r["segments"][0]["start"]))
+    assert abs(length - 45.0) < 0.2
+    for a, b in zip(r["segments"], r["segments"][1:]):
+        assert a["end"] == b["start"]
+    t = np.linspace(0, 1, 200)
+    wiggle = np.stack([100 * t, 3 * np.sin(40 * t)], axis=1)
+    assert segment_path(wiggle, 0.01) is None

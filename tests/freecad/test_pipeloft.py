@@ -132,6 +132,27 @@ class TestPipe(Case):
         end = FreeCAD.Vector(*path[-1])
         self.assertLess(shape.distToShape(Part_vertex(end))[0], 1e-6)  # its end face holds it
 
+    def test_a_path_of_a_line_and_an_arc_is_drawn_so(self):
+        """The bent rod's path, a line into a quarter circle of radius 20: a sketch of a line
+        and an arc, tangent, its Radius a dimension the designer changes (the path follows,
+        the tube's volume with it)."""
+        path = arc_path(bend=20.0, straight=30.0)
+        out = self.build([pipe(path)])
+        f = out["features"][0]
+        self.assertTrue(f["ok"], f)
+        spine = f["object"].Spine[0]
+        kinds = [type(g).__name__ for g in spine.Geometry]
+        self.assertEqual(kinds, ["LineSegment", "ArcOfCircle"], kinds)
+        self.assertTrue(any(c.Type == "Tangent" for c in spine.Constraints))
+        (radius,) = [c for c in spine.Constraints if c.Name == "Radius"]
+        self.assertAlmostEqual(radius.Value, 20.0, delta=0.05)
+        length = 30.0 + 20.0 * math.pi / 2
+        self.assertNear(self.solid(out).Volume, math.pi * R * R * length, 0.01, "tube")
+        spine.setDatum("Radius", FreeCAD.Units.Quantity(30.0, FreeCAD.Units.Length))
+        self.doc.recompute()
+        self.assertNear(self.solid(out).Volume, math.pi * R * R * (30.0 + 30.0 * math.pi / 2),
+                        0.01, "the bend redesigned")
+
     def test_3d_path_is_bound_into_the_body(self):
         path = arc_path(lift=12.0)
         out = self.build([pipe(path)])
