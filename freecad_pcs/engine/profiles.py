@@ -88,6 +88,37 @@ def default_xdir(normal) -> np.ndarray:
     return unit(axis - (axis @ n) * n)
 
 
+def rotation_minimizing_frames(points, tangents, normal0) -> np.ndarray:
+    """Normals (m, 3) of rotation-minimising frames by double reflection (Wang et al. 2008):
+    ``normal0`` made perpendicular to the first tangent and carried along the polyline
+    ``points`` (m, 3) with its ``tangents`` (m, 3) (the samples' tubes, the composition's
+    swept candidates)."""
+    x = np.asarray(points, dtype=np.float64)
+    t = _unit_rows(np.asarray(tangents, dtype=np.float64))
+    r = np.empty_like(x)
+    n0 = np.asarray(normal0, dtype=np.float64).reshape(3)
+    r[0] = _unit_rows(n0 - (n0 @ t[0]) * t[0])
+    for i in range(len(x) - 1):
+        v1 = x[i + 1] - x[i]
+        c1 = v1 @ v1
+        if c1 < 1e-300:
+            r[i + 1] = r[i]
+            continue
+        rl = r[i] - (2.0 / c1) * (v1 @ r[i]) * v1
+        tl = t[i] - (2.0 / c1) * (v1 @ t[i]) * v1
+        v2 = t[i + 1] - tl
+        c2 = v2 @ v2
+        ri = rl - (2.0 / c2) * (v2 @ rl) * v2 if c2 > 1e-300 else rl
+        ri = ri - (ri @ t[i + 1]) * t[i + 1]
+        r[i + 1] = _unit_rows(ri)
+    return r
+
+
+def _unit_rows(v) -> np.ndarray:
+    v = np.asarray(v, dtype=np.float64)
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
 def to_plane(points, origin, normal, xdir) -> np.ndarray:
     """2D coordinates of 3D points in the plane frame (``ydir = normal x xdir``).
 

@@ -34,6 +34,8 @@ from scipy import integrate
 from scipy.interpolate import BSpline
 from scipy.spatial import Delaunay, cKDTree
 
+from freecad_pcs.engine.profiles import rotation_minimizing_frames
+
 __all__ = [
     "KINDS",
     "SAMPLES",
@@ -1005,29 +1007,6 @@ def _checked(mesh: trimesh.Trimesh, name: str) -> trimesh.Trimesh:
 # --------------------------------------------------------------------------------------------
 
 
-def _rotation_minimizing_frames(points, tangents, normal0):
-    """Normals (m, 3) of rotation-minimising frames by double reflection (Wang et al. 2008)."""
-    x = np.asarray(points, dtype=np.float64)
-    t = _unit(np.asarray(tangents, dtype=np.float64))
-    r = np.empty_like(x)
-    n0 = _vec(normal0)
-    r[0] = _unit(n0 - (n0 @ t[0]) * t[0])
-    for i in range(len(x) - 1):
-        v1 = x[i + 1] - x[i]
-        c1 = v1 @ v1
-        if c1 < 1e-300:
-            r[i + 1] = r[i]
-            continue
-        rl = r[i] - (2.0 / c1) * (v1 @ r[i]) * v1
-        tl = t[i] - (2.0 / c1) * (v1 @ t[i]) * v1
-        v2 = t[i + 1] - tl
-        c2 = v2 @ v2
-        ri = rl - (2.0 / c2) * (v2 @ rl) * v2 if c2 > 1e-300 else rl
-        ri = ri - (ri @ t[i + 1]) * t[i + 1]
-        r[i + 1] = _unit(ri)
-    return r
-
-
 def _helix_curve(prm: dict, theta: np.ndarray):
     """Points and unit tangents (n, 3) of the helix centre line at angles ``theta`` (n,)."""
     o, a, s = _vec(prm["origin"]), _unit(_vec(prm["axis"])), _unit(_vec(prm["start"]))
@@ -1637,7 +1616,7 @@ def _sample_spring(h, cad):
     m = _path_samples(length, h, cad, curvature * length, prm["tube_radius"])
     theta = np.linspace(0.0, total, m + 1)
     centres, tangents = _helix_curve(prm, theta)
-    normals = _rotation_minimizing_frames(centres, tangents, [1.0, 0.0, 0.0])
+    normals = rotation_minimizing_frames(centres, tangents, [1.0, 0.0, 0.0])
     mesh = _tube_along(centres, tangents, normals, prm["tube_radius"], h, cad)
     prm["length"] = length
     caps = [_disc(centres[k], tangents[k], prm["tube_radius"]) for k in (0, -1)]
@@ -1829,7 +1808,7 @@ def _sample_curved_sweep(h, cad):
     u = np.interp(np.linspace(0.0, length, m + 1), s_tab, u_tab)
     centres = spl(u)
     tangents = _unit(d1(u))
-    normals = _rotation_minimizing_frames(centres, tangents, _perpendicular(tangents[:1])[0])
+    normals = rotation_minimizing_frames(centres, tangents, _perpendicular(tangents[:1])[0])
     mesh = _tube_along(centres, tangents, normals, prm["radius"], h, cad)
     caps = [_disc(centres[k], tangents[k], prm["radius"]) for k in (0, -1)]
     return Sample("curved_sweep", mesh, [Component("sweep", "sweep", prm)], caps=caps,

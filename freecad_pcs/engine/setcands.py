@@ -32,6 +32,7 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
+from freecad_pcs.engine import profiles as pf
 from freecad_pcs.engine.slices import Raster, contour_loops, loop_area, self_intersects
 
 #: A set revolves by less than this (degrees) to be a candidate here (a full one is
@@ -69,9 +70,11 @@ class Tube:
         self.half = np.asarray(half, dtype=np.float64)
         self.polys = polys if isinstance(polys, list) else [np.asarray(polys, dtype=float)]
         self.reach = max(float(np.linalg.norm(p, axis=1).max()) for p in self.polys)
-
-    n_pre = 0  # stations added before the set's own start (an extension, :func:`_grown`)
-    n_post = 0  # and after its end
+        self.n_pre = 0  # stations added before the set's own start (:func:`_grow`)
+        self.n_post = 0  # and after its end
+        self.sections = None  # a loft's: [(plane, (k, 2) points)] per section
+        self.corner = False  # a loft's sections start at a sharp corner
+        self.helix = None  # a coil's frame (:func:`helix_tube`)
 
     def inside(self, pts: np.ndarray, stations: bool = False):
         """(k,) bool: which of ``pts`` (k, 3) lie in the tube; with ``stations``, also each
@@ -150,14 +153,7 @@ def _centred(q) -> np.ndarray:
     their sections' centroids (a spring's mean profile came 0.18 mm off its helix, 6 % of
     the wire's radius, and a tenth of the coil's grid points fell on the wrong side)."""
     q = np.asarray(q, dtype=np.float64)
-    x, y = q[:, 0], q[:, 1]
-    xn, yn = np.roll(x, -1), np.roll(y, -1)
-    cr = x * yn - xn * y
-    a = 0.5 * cr.sum()
-    if abs(a) <= 1e-300:
-        return q - q.mean(axis=0)
-    c = np.array([((x + xn) * cr).sum(), ((y + yn) * cr).sum()]) / (6 * a)
-    return q - c
+    return q - _centroid(q)
 
 
 def _sharpest(q: np.ndarray) -> tuple[int, float]:
@@ -182,37 +178,19 @@ def _plane(block: dict):
 
 
 def _resample_path(path: np.ndarray, step: float) -> np.ndarray:
-    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    total = float(cum[-1])
+    """The path resampled at about ``step`` (at most :data:`MAX_STATIONS` points)."""
+    total = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
     if total <= 0:
         return path[:1]
-    n = int(min(MAX_STATIONS, max(2, math.ceil(total / step) + 1)))
-    s = np.linspace(0.0, total, n)
-    return np.stack([np.interp(s, cum, path[:, k]) for k in range(3)], axis=1)
+    return pf.resample_open(path, int(min(MAX_STATIONS, max(2, math.ceil(total / step) + 1))))
 
 
 def _transport(P: np.ndarray, x0: np.ndarray):
-    """Tangents and rotation-minimising frames along the polyline ``P`` (double reflection,
-    Wang et al. 2008), starting from ``x0``: ``(T, X, Y)``."""
+    """Tangents and rotation-minimising frames along the polyline ``P``, starting from
+    ``x0``: ``(T, X, Y)`` (:func:`profiles.rotation_minimizing_frames`)."""
     d = np.gradient(P, axis=0)
     T = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
-    X = np.zeros_like(P)
-    x = x0 - (x0 @ T[0]) * T[0]
-    X[0] = x / np.linalg.norm(x)
-    for i in range(len(P) - 1):
-        v1 = P[i + 1] - P[i]
-        c1 = v1 @ v1
-        if c1 <= 0:
-            X[i + 1] = X[i]
-            continue
-        rl = X[i] - (2.0 / c1) * (v1 @ X[i]) * v1
-        tl = T[i] - (2.0 / c1) * (v1 @ T[i]) * v1
-        v2 = T[i + 1] - tl
-        c2 = v2 @ v2
-        xn = rl - (2.0 / c2) * (v2 @ rl) * v2 if c2 > 0 else rl
-        xn = xn - (xn @ T[i + 1]) * T[i + 1]
-        X[i + 1] = xn / np.linalg.norm(xn)
+    X = pf.rotation_minimizing_frames(P, T, x0)
     return T, X, np.cross(T, X)
 
 
@@ -301,7 +279,7 @@ def loft_tube(params: dict, cell: float, ext=(0.0, 0.0), thin: float = 0.0) -> T
             k, turn = _sharpest(q)
             q = np.roll(q, -k, axis=0)
             corner = turn >= math.radians(CORNER_DEG)
-        ring = o + q[:, :1] * x + q[:, 1:2] * y
+        ring = pf.from_plane(q, o, np.cross(x, y), x)
         if rings and len(ring) == len(rings[-1]):
             # the start that matches the previous profile's (least squares over the shifts
             # about the centres): a loft joins its sections point by point from the start
@@ -466,10 +444,8 @@ def revolve_arc(params: dict) -> ArcRevolve | None:
     ref = np.asarray(params["reference_direction"], dtype=np.float64)
     ref = ref - (ref @ d) * d
     ref = ref / np.linalg.norm(ref)
-    o, x, y, _ = _plane(prof)
-    q = np.asarray(prof["points2d"], dtype=np.float64)
-    P = o + q[:, :1] * x + q[:, 1:2] * y
-    rel = P - a
+    o, x, _, n = _plane(prof)
+    rel = pf.from_plane(prof["points2d"], o, n, x) - a
     z = rel @ d
     r = np.linalg.norm(rel - z[:, None] * d, axis=1)
     loop = np.stack([r, z], axis=1)
@@ -511,14 +487,6 @@ def helix_meridian(tube: Tube, cell: float) -> dict | None:
              "xdir": ref.tolist()}
     return {"plane": plane, "loop": q, "pitch": float(pitch), "height": float(pitch * turns),
             "left_handed": bool(hx["left_handed"])}
-
-
-def _resample_closed(q: np.ndarray, n: int) -> np.ndarray:
-    p = np.vstack([q, q[:1]])
-    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    s = np.linspace(0.0, cum[-1], n, endpoint=False)
-    return np.stack([np.interp(s, cum, p[:, 0]), np.interp(s, cum, p[:, 1])], axis=1)
 
 
 def set_solids(sets, points: np.ndarray, cell: float, occ: np.ndarray | None = None,
@@ -653,10 +621,13 @@ def _recentred(p: dict, slicer, cell: float) -> dict:
 
 
 def _centroid(q: np.ndarray) -> np.ndarray:
+    """Area centroid of a closed polygon (its points' mean when it has no area)."""
     x, y = q[:, 0], q[:, 1]
     xn, yn = np.roll(x, -1), np.roll(y, -1)
     cr = x * yn - xn * y
     a = 0.5 * cr.sum()
+    if abs(a) <= 1e-300:
+        return q.mean(axis=0)
     return np.array([((x + xn) * cr).sum(), ((y + yn) * cr).sum()]) / (6 * a)
 
 
@@ -694,7 +665,7 @@ def _solid(kind, p, cell, points=None, occ=None, slicer=None):
         for n_pts in (LOFT_POINTS, LOFT_POINTS // 2):
             # resampled from the matched start: the sections' points correspond; fewer where
             # a noisy section would cross itself (a scanned airfoil's thin tail)
-            secs = [{"plane": plane, "loop2d": _resample_closed(q, n_pts)}
+            secs = [{"plane": plane, "loop2d": pf.resample_closed(q, n_pts)}
                     for plane, q in tube.sections]
             if not any(self_intersects(sc["loop2d"]) for sc in secs):
                 break
