@@ -1065,8 +1065,8 @@ def _build_part(doc, label, entries, on_feature=None):
             current, volume = _part_feature(doc, feature, loops, entry, current, volume)
         except Exception as exc:  # noqa: BLE001 - one feature failing must not stop the rest
             _remove(doc, [entry.get("object"), entry.get("tool"), entry.get("sketch"),
-                          *entry.get("aux", [])])
-            entry.update(object=None, sketch=None, tool=None, aux=[], ok=False,
+                          *entry.get("aux", []), *entry.get("made", [])])
+            entry.update(object=None, sketch=None, tool=None, aux=[], made=[], ok=False,
                          error=f"{type(exc).__name__}: {exc}")
             _recompute(doc)
         _notify(on_feature, "end", entry, feature)

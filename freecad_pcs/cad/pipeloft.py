@@ -174,6 +174,21 @@ def make_spine(doc, feature: dict, name: str, body=None):
         plane = {"origin": pts[0].tolist(), "normal": (n / np.linalg.norm(n)).tolist(),
                  "xdir": d.tolist()}
     made = []
+    try:
+        return _spine(doc, feature, name, body, pts, plane, made)
+    except BaseException:
+        for obj in reversed(made):  # nothing half-made is left in the document
+            try:
+                if body is not None and obj in body.Group:
+                    body.removeObject(obj)
+                doc.removeObject(obj.Name)
+            except Exception:  # noqa: BLE001 - already gone
+                pass
+        raise
+
+
+def _spine(doc, feature, name, body, pts, plane, made):
+    """:func:`make_spine`'s work; every object it makes goes into ``made`` at once."""
     if plane is not None:
         sk = (body.newObject("Sketcher::SketchObject", "Sketch") if body is not None
               else doc.addObject("Sketcher::SketchObject", "Sketch"))
@@ -243,8 +258,8 @@ def _draw_segmented(sk, q: np.ndarray) -> bool:
                 break
             g = sk.Geometry[k]
             if type(g).__name__ == "LineSegment":
-                sketch._try(sk, (next(names, None), "Distance", k, float(g.length())),
-                            sketch._endpoints(sk), size)
+                sketch.try_constraint(sk, next(names, None), "Distance", k,
+                                      float(g.length()), size=size)
         sk.recompute()
         if len(sk.Shape.Wires) == 1 and not sk.Shape.Wires[0].isClosed():
             return True

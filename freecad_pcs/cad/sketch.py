@@ -604,6 +604,12 @@ def _try(sk, entry, before, size, record: list | None = None) -> bool:
     return False
 
 
+def try_constraint(sk, name, kind, *args, size: float) -> bool:
+    """Add one constraint (named ``name`` if given) and keep it only if the sketch still
+    solves without moving (:func:`_try`); True when kept."""
+    return _try(sk, (name, kind, *args), _endpoints(sk), size)
+
+
 def _try_batch(sk, entries, before, size, record: list | None = None) -> bool:
     """All of ``entries`` or none: True when they were kept together (then recorded)."""
     if len(entries) == 1:

@@ -321,11 +321,7 @@ class TestThread(GuiDocumentTestCase):
 
     def test_a_screw_is_built_with_its_helix(self):
         import manifold3d as mf
-        import Mesh
         import numpy as np
-
-        from freecad_pcs.gui.task_analyze import AnalyzePanel
-        from freecad_pcs.gui.task_build import COL_FEATURE, open_build
 
         # a crude single-start thread: a circle 0.6 off the axis twisted ten turns over 20
         # (pitch 2, right-handed) under a round head (as the engine's compose tests make it)
@@ -334,32 +330,45 @@ class TestThread(GuiDocumentTestCase):
         head = mf.Manifold.cylinder(3.0, 5.0, 5.0, 48).translate([0, 0, 20.0])
         m = (shank + head).to_mesh()
         v = np.asarray(m.vert_properties)[:, :3].astype(float)
-        tri = v[np.asarray(m.tri_verts)]
-        mesh_obj = self.doc.addObject("Mesh::Feature", "Screw")
-        mesh_obj.Mesh = Mesh.Mesh([[tuple(p) for p in t] for t in tri])
-        self.doc.recompute()
-        panel = AnalyzePanel(mesh_obj)
-        panel.set_values(seeds=300)
-        analysis = panel.run(sync=True)
-        self.assertIsNotNone(analysis, panel.error)
-        names = [f["name"] for f in model.model_features(analysis)]
+        names, rows, body, volume = analyse_and_build(self, v[np.asarray(m.tri_verts)],
+                                                      "Screw")
         self.assertEqual(names[:2], ["Revolution body", "Helix thread"], names)
-        build = open_build(analysis)
-        self.assertIsNotNone(build)
-        process_events()
-        rows = [build.table.item(r, COL_FEATURE).text() for r in range(build.table.rowCount())]
         self.assertIn("Helix thread", rows)
-        click_task_button("Ok")
-        self.assertFalse(FreeCADGui.Control.activeDialog())
-        (body,) = [o for o in self.doc.Objects if o.TypeId == "PartDesign::Body"]
         (helix,) = [o for o in body.Group if o.TypeId == "PartDesign::AdditiveHelix"]
         self.assertEqual(helix.Label, "Helix thread")
         self.assertEqual(float(helix.Pitch), 2.0)
         self.assertFalse(helix.LeftHanded)
-        self.assertTrue(body.Shape.isValid())
-        self.assertEqual(len(body.Shape.Solids), 1)
-        self.assertAlmostEqual(body.Shape.Volume / abs(mesh_obj.Mesh.Volume), 1.0, delta=0.08)
+        self.assertAlmostEqual(body.Shape.Volume / volume, 1.0, delta=0.08)
         save_view(self.doc, "build_helix.png")
+
+
+def analyse_and_build(case, triangles, label):
+    """A Mesh::Feature of ``triangles`` ((m, 3, 3)) analysed from the Analyze panel and built
+    from the Build panel (OK): ``(model feature names, the panel's feature rows, the one
+    PartDesign Body, the mesh's volume)``; the Body is checked one valid solid."""
+    import Mesh
+
+    from freecad_pcs.gui.task_analyze import AnalyzePanel
+    from freecad_pcs.gui.task_build import COL_FEATURE, open_build
+
+    mesh_obj = case.doc.addObject("Mesh::Feature", label)
+    mesh_obj.Mesh = Mesh.Mesh([[tuple(map(float, p)) for p in t] for t in triangles])
+    case.doc.recompute()
+    panel = AnalyzePanel(mesh_obj)
+    panel.set_values(seeds=300)
+    analysis = panel.run(sync=True)
+    case.assertIsNotNone(analysis, panel.error)
+    names = [f["name"] for f in model.model_features(analysis)]
+    build = open_build(analysis)
+    case.assertIsNotNone(build)
+    process_events()
+    rows = [build.table.item(r, COL_FEATURE).text() for r in range(build.table.rowCount())]
+    click_task_button("Ok")
+    case.assertFalse(FreeCADGui.Control.activeDialog())
+    (body,) = [o for o in case.doc.Objects if o.TypeId == "PartDesign::Body"]
+    case.assertTrue(body.Shape.isValid())
+    case.assertEqual(len(body.Shape.Solids), 1)
+    return names, rows, body, abs(mesh_obj.Mesh.Volume)
 
 
 class TestSweptParts(GuiDocumentTestCase):
@@ -367,32 +376,10 @@ class TestSweptParts(GuiDocumentTestCase):
     and a Revolution by half a turn, each one feature of a Body (the PCS sets as features)."""
 
     def analyse_and_build(self, sample):
-        import Mesh
-
         from freecad_pcs.engine.samples import make_sample
-        from freecad_pcs.gui.task_analyze import AnalyzePanel
-        from freecad_pcs.gui.task_build import COL_FEATURE, open_build
 
         s = make_sample(sample)
-        mesh_obj = self.doc.addObject("Mesh::Feature", "Part")
-        mesh_obj.Mesh = Mesh.Mesh([[tuple(map(float, p)) for p in s.mesh.vertices[f]]
-                                   for f in s.mesh.faces])
-        self.doc.recompute()
-        panel = AnalyzePanel(mesh_obj)
-        panel.set_values(seeds=300)
-        analysis = panel.run(sync=True)
-        self.assertIsNotNone(analysis, panel.error)
-        names = [f["name"] for f in model.model_features(analysis)]
-        build = open_build(analysis)
-        self.assertIsNotNone(build)
-        process_events()
-        rows = [build.table.item(r, COL_FEATURE).text() for r in range(build.table.rowCount())]
-        click_task_button("Ok")
-        self.assertFalse(FreeCADGui.Control.activeDialog())
-        (body,) = [o for o in self.doc.Objects if o.TypeId == "PartDesign::Body"]
-        self.assertTrue(body.Shape.isValid())
-        self.assertEqual(len(body.Shape.Solids), 1)
-        return names, rows, body, abs(mesh_obj.Mesh.Volume)
+        return analyse_and_build(self, s.mesh.vertices[s.mesh.faces], "Part")
 
     def test_a_bent_tube_is_a_pipe(self):
         names, rows, body, volume = self.analyse_and_build("curved_sweep")
