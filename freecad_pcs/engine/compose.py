@@ -286,6 +286,19 @@ class Candidate:
     # kind "set": a PCS set's solid, the FEATURE geometry (:func:`setcands.set_solids`)
     sweep: dict | None = None
 
+    def __getstate__(self):
+        # sent back from the compose workers by the hundred: the grid indices as int32
+        state = dict(self.__dict__)
+        if state["idx"] is not None and len(state["idx"]) and \
+                int(state["idx"].max()) < 2 ** 31:
+            state["idx"] = state["idx"].astype(np.int32)
+        return state
+
+    def __setstate__(self, state):
+        if state["idx"] is not None:
+            state["idx"] = np.asarray(state["idx"], dtype=np.int64)
+        self.__dict__.update(state)
+
 
 def _nesting(loops2d) -> list[int]:
     """Depth of each loop: how many other loops contain its first point (even = outline)."""
@@ -387,6 +400,15 @@ class _Direction:
         span = self._fmax - self._fmin
         self._index_spans(max(float(np.quantile(span, 0.99)), 1e-9 * (self.tmax - self.tmin),
                               1e-300))
+
+    def __getstate__(self):
+        # sent back from a compose worker (:func:`_direction_job`) without its body, which
+        # the parent holds; :func:`_direction_jobs` puts it back
+        state = dict(self.__dict__)
+        state["body"] = None
+        for key in ("_order", "_t_sorted", "_cell"):  # inside()'s index, made again on demand
+            state.pop(key, None)
+        return state
 
     def _index_spans(self, short: float) -> None:
         self._short = short
@@ -981,6 +1003,8 @@ def _feature_costs(v, f, groups, params: ComposeParams) -> list[float]:
 
 #: Most a small body's feature cost is raised (:func:`_feature_costs`).
 SMALL_BODY_COST = 10.0
+#: Above this many faces (all bodies) the compose stage runs in one process.
+PARALLEL_MAX_FACES = 600_000
 
 
 def select_features(cands, occ, params: ComposeParams, cost: float | None = None):
@@ -1082,7 +1106,7 @@ def prepare_for_compose(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
 
 def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
             cancel=None, extra_directions=(), residual: list | None = None,
-            cache: dict | None = None) -> dict:
+            cache: dict | None = None, workers: int = 1) -> dict:
     """Compose the mesh's bodies from extrusion and revolution features; the MODEL block.
 
     Parameters
@@ -1104,6 +1128,9 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
         grid and inside, and each direction's layers and candidates, are computed once; a
         round then costs only its new directions and the selection (the rocker arm's three
         calls spent two thirds of the stage recomputing directions already seen).
+    workers : int
+        Processes for the directions' layers and candidates (:func:`_direction_jobs`); the
+        result is the same for any number.
 
     Raises
     ------
@@ -1128,52 +1155,43 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
     fid = 0
     total_inter, total_union = 0, 0
     costs = _feature_costs(v, f, groups, params)
+    cache = {} if cache is None else cache
+    # first every body's candidate directions, then their layers and candidates (the bulk of
+    # the stage) as independent jobs over the workers, then each body's selection
+    plan = []
     for bi, shells in enumerate(groups):
         check()
         body_key = ("body", bi)
-        if cache is not None and body_key in cache:
-            body = cache[body_key]
-        else:
-            body = _Body(v, f, shells, params)
-            if cache is not None:
-                cache[body_key] = body
-        if not body.occ.any():
+        if body_key not in cache:
+            cache[body_key] = _Body(v, f, shells, params)
+        body = cache[body_key]
+        dirs = None
+        if body.occ.any():
+            # a residual round's own directions first: they are why the round runs; each
+            # only for the bodies its sections lie in (when it says where they are)
+            extra = [e[:2] for e in (extra_directions or ()) if _near_body(e, body)] + \
+                set_directions(sets)
+            dirs = candidate_directions(body.fn, body.fa, extra, params.max_directions)
+        plan.append((body, dirs))
+    _direction_jobs(plan, sets, params, cache, workers, check)
+    for bi, (body, dirs) in enumerate(plan):
+        check()
+        if dirs is None:
             log.info("body %d: no inside found (open shell?)", bi)
             if residual is not None:
                 residual.append(np.zeros((0, 3)))
             bodies_out.append({"id": bi, "features": [], "iou": 0.0,
                                "note": "no enclosed volume found"})
             continue
-        # a residual round's own directions first: they are why the round runs; each only
-        # for the bodies its sections lie in (when it says where they are)
-        extra = [e[:2] for e in (extra_directions or ()) if _near_body(e, body)] + \
-            set_directions(sets)
-        dirs = candidate_directions(body.fn, body.fa, extra, params.max_directions)
         cands = []
         dir_objs = []
         for k, dd in enumerate(dirs):
-            check()
-            dir_key = ("direction", bi, tuple(np.asarray(dd["d"], dtype=float).round(12)))
-            if cache is not None and dir_key in cache:
-                D, own = cache[dir_key]
-                D.index = k
-                own = [replace(c, direction=k) for c in own]
-            else:
-                D = _Direction(k, dd["d"], body, params, dd["source"])
-                D.build_layers()
-                own = D.candidates()
-                own += D.revolve_candidates(params)
-                if cache is not None:
-                    cache[dir_key] = (D, own)
+            D, own = cache[_direction_key(bi, dd)]
+            D.index = k
+            own = [replace(c, direction=k) for c in own]
             dir_objs.append(D)
             cands += own
-        set_key = ("sets", bi)
-        if cache is not None and set_key in cache:
-            own = cache[set_key]
-        else:
-            own = _set_candidates(body, sets) if params.set_features else []
-            if cache is not None:
-                cache[set_key] = own
+        own = cache[("sets", bi)]
         seq, score, state = select_features(cands + own, body.occ, params, costs[bi])
         alt = None
         if own and any(cands_k >= len(cands) for cands_k, _, _ in seq):
@@ -1189,7 +1207,7 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
         cands += own
         if residual is not None:
             residual.append(body.points[state != body.occ])
-        memo = cache.setdefault("loops", {}) if cache is not None else None
+        memo = cache.setdefault("loops", {})
         feats = _designer_form(seq, cands, dir_objs, body, params, memo)
         intent = snap_features(feats, body.diag, params.snap_tol) if params.snap else None
         feats_iou = score
@@ -1216,6 +1234,74 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
     return {"version": 1, "bodies": bodies_out,
             "iou": float(total_inter / total_union) if total_union else 0.0,
             "params": params.as_dict(), "seconds": time.perf_counter() - t_start}
+
+
+def _direction_key(bi: int, dd: dict) -> tuple:
+    return ("direction", bi, tuple(np.asarray(dd["d"], dtype=float).round(12)))
+
+
+#: What the compose workers read (set before they are forked, cleared after).
+_JOBS: dict = {}
+
+
+def _direction_job(i: int):
+    """Job ``i`` of :func:`_direction_jobs`: one direction's ``(_Direction, candidates)``, or a
+    body's set candidates."""
+    what, bi, dd = _JOBS["jobs"][i]
+    body = _JOBS["plan"][bi][0]
+    params = _JOBS["params"]
+    if what == "sets":
+        return _set_candidates(body, _JOBS["sets"]) if params.set_features else []
+    D = _Direction(0, dd["d"], body, params, dd["source"])
+    D.build_layers()
+    own = D.candidates()
+    own += D.revolve_candidates(params)
+    return D, own
+
+
+def _direction_jobs(plan, sets, params, cache: dict, workers: int, check) -> None:
+    """Fill ``cache`` with every body's directions' layers and candidates and its set
+    candidates (those not there yet), over ``workers`` forked processes
+    (:func:`parallel.fork_map`): the jobs are independent, so the result is the same as one
+    after the other. The bodies stay in the parent: a direction comes back without its body
+    and gets it back here."""
+    from freecad_pcs.engine.parallel import fork_map
+    from freecad_pcs.engine.types import Cancelled
+
+    jobs, keys = [], []
+    for bi, (body, dirs) in enumerate(plan):
+        if dirs is None:
+            continue
+        for dd in dirs:
+            key = _direction_key(bi, dd)
+            if key not in cache and key not in keys:
+                jobs.append(("direction", bi, dd))
+                keys.append(key)
+        if ("sets", bi) not in cache:
+            jobs.append(("sets", bi, None))
+            keys.append(("sets", bi))
+    if not jobs:
+        return
+    # a big mesh stays in one process: the workers' own arrays would add to the peak memory
+    if sum(len(body.f) for body, _ in plan) > PARALLEL_MAX_FACES:
+        workers = 1
+
+    def cancelled() -> bool:
+        try:
+            check()
+        except Cancelled:
+            return True
+        return False
+
+    _JOBS.update(jobs=jobs, plan=plan, sets=sets, params=params)
+    try:
+        out = fork_map(_direction_job, len(jobs), workers, cancel=cancelled)
+    finally:
+        _JOBS.clear()
+    for key, (what, bi, _), res in zip(keys, jobs, out):
+        if what == "direction":
+            res[0].body = plan[bi][0]
+        cache[key] = res
 
 
 def _near_body(item, body) -> bool:

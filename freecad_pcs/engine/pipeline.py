@@ -53,7 +53,8 @@ class AnalysisParams:
     compose_params: ComposeParams = field(default_factory=ComposeParams)
     residual_rounds: int = 2
     residual_seeds: int = 150
-    #: Processes for the sections (``compute_sections(workers=)``): how the run is done, not
+    #: Processes for the sections (``compute_sections(workers=)``) and the compose stage's
+    #: directions (``compose(workers=)``): how the run is done, not
     #: what it computes (the result is the same), so it is not written to result.json. The
     #: command line uses up to 2; FreeCAD's GUI 1.
     workers: int = 1
@@ -357,7 +358,7 @@ def _compose(result, model, raw, params, clock) -> None:
     cache: dict = {}  # bodies and directions, shared by the rounds
     try:
         best = compose(v, f, result.sets, cp, cancel=clock.cancel, residual=residual,
-                       cache=cache)
+                       cache=cache, workers=params.workers)
     except Cancelled:
         raise
     except Exception as exc:  # noqa: BLE001 - the sections and sets stay; the sets can be built
@@ -379,7 +380,8 @@ def _compose(result, model, raw, params, clock) -> None:
             break
         res2: list = []
         trial = compose(v, f, result.sets, cp, cancel=clock.cancel,
-                        extra_directions=extra + new, residual=res2, cache=cache)
+                        extra_directions=extra + new, residual=res2, cache=cache,
+                        workers=params.workers)
         kept = trial["iou"] > best["iou"] + cp.feature_cost
         rounds.append({"round": r + 1, "faces": n_faces, "directions": len(new),
                        "iou_before": best["iou"], "iou_after": trial["iou"], "kept": kept})

@@ -218,6 +218,17 @@ class Raster:
     step: np.ndarray
     mask: np.ndarray
 
+    def __getstate__(self):
+        # the compose workers send hundreds of rasters back: the mask as bits, 8x smaller
+        return {"lo": self.lo, "step": self.step, "shape": self.mask.shape,
+                "bits": np.packbits(self.mask, axis=None)}
+
+    def __setstate__(self, state):
+        shape = tuple(state["shape"])
+        self.lo, self.step = state["lo"], state["step"]
+        self.mask = np.unpackbits(state["bits"], count=int(np.prod(shape))).reshape(
+            shape).astype(bool)
+
     @classmethod
     def empty_like(cls, other: "Raster") -> "Raster":
         return cls(other.lo, other.step, np.zeros_like(other.mask))

@@ -548,3 +548,26 @@ def test_a_boss_on_a_shaft_is_not_in_its_meridian():
     (rev,) = D.revolve_candidates(p)
     r = np.vstack(rev.loops2d)[:, 0]
     assert_allclose(r.max(), 10.0, rtol=0.01)  # the shaft's radius, not the boss's height
+
+
+def test_two_workers_give_the_same_model(monkeypatch):
+    """The directions' layers and candidates over two forked processes
+    (``compose(workers=2)``): the same model, byte for byte, as in one."""
+    from freecad_pcs.engine import parallel
+
+    v, f = plate_part()
+    v, f = compose.prepare_for_compose(v, f)
+    one = compose.compose(v, f)
+    calls = []
+    real = parallel.fork_map
+
+    def counting(fn, n, workers, **kw):
+        calls.append((n, workers))
+        return real(fn, n, workers, **kw)
+
+    monkeypatch.setattr(parallel, "fork_map", counting)
+    two = compose.compose(v, f, workers=2)
+    assert calls and calls[0][0] >= 3 and calls[0][1] == 2  # the jobs did go to two workers
+    one.pop("seconds")
+    two.pop("seconds")
+    assert json.dumps(one, sort_keys=True) == json.dumps(two, sort_keys=True)

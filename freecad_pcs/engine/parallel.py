@@ -1,0 +1,130 @@
+"""Independent jobs over forked worker processes, handed out one at a time.
+
+:func:`fork_map` runs ``fn(i)`` for ``i`` in ``range(n)`` in ``workers`` processes made by
+``fork``: the children inherit everything the parent set up (a mesh, its slicing index, the
+module globals ``fn`` reads), so only the job numbers go out and only the results come back
+(pickled). Jobs are handed out one at a time as workers get free, so a few long jobs do not
+leave a core idle behind a static split. The results come back in job order, the same as
+``[fn(i) for i in range(n)]``: a job must depend on its number and the inherited state only.
+
+Used by the compose stage for its (body, direction) jobs; the sections stage splits its seeds
+statically (:func:`freecad_pcs.engine.sections._sections_forked`), since there every job costs
+the same. Without ``fork`` (or with one worker, or one job) the jobs run here, in order.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import warnings
+from multiprocessing.connection import wait
+
+log = logging.getLogger(__name__)
+
+#: How often (s) the parent looks at ``cancel`` and at its workers while it waits.
+POLL = 0.05
+
+
+def can_fork() -> bool:
+    return "fork" in multiprocessing.get_all_start_methods()
+
+
+def _worker(conn, fn) -> None:
+    """In a forked child: run the jobs the parent sends until it sends None."""
+    try:
+        while True:
+            i = conn.recv()
+            if i is None:
+                return
+            try:
+                conn.send(("ok", i, fn(i)))
+            except BaseException as exc:  # noqa: BLE001 - reported to the parent, which raises
+                conn.send(("error", i, f"{type(exc).__name__}: {exc}"))
+                return
+    except (EOFError, OSError):
+        return  # the parent went away
+    finally:
+        conn.close()
+
+
+def fork_map(fn, n: int, workers: int, cancel=None, progress=None) -> list:
+    """``[fn(i) for i in range(n)]``, over up to ``workers`` forked processes.
+
+    ``cancel()`` (optional) is checked while waiting: when it returns True the workers are
+    ended and :class:`~freecad_pcs.engine.types.Cancelled` is raised. ``progress(done, n)``
+    (optional) after each job. A job that raises, or a worker that dies, raises
+    RuntimeError here (naming the job); the other workers are ended.
+    """
+    from freecad_pcs.engine.types import Cancelled
+
+    workers = int(max(1, min(workers, n)))
+    if workers == 1 or not can_fork():
+        out = []
+        for i in range(n):
+            if cancel is not None and cancel():
+                raise Cancelled("cancelled")
+            out.append(fn(i))
+            if progress is not None:
+                progress(i + 1, n)
+        return out
+    ctx = multiprocessing.get_context("fork")
+    procs, conns = [], []
+    results: dict = {}
+    try:
+        with warnings.catch_warnings():
+            # Python 3.12+ warns on fork in a process with threads (BLAS); the children only
+            # run numpy on their copies and send their results back
+            warnings.simplefilter("ignore", DeprecationWarning)
+            for _ in range(workers):
+                parent, child = ctx.Pipe(duplex=True)
+                proc = ctx.Process(target=_worker, args=(child, fn), daemon=True)
+                proc.start()
+                child.close()
+                procs.append(proc)
+                conns.append(parent)
+        nxt = 0
+        busy: dict = {}  # conn -> (proc, job)
+        for proc, conn in zip(procs, conns):
+            conn.send(nxt)
+            busy[conn] = (proc, nxt)
+            nxt += 1
+            if nxt >= n:
+                break
+        while busy:
+            if cancel is not None and cancel():
+                raise Cancelled("cancelled")
+            ready = wait(list(busy), timeout=POLL)
+            if not ready:
+                for conn, (proc, job) in busy.items():
+                    if not proc.is_alive() and not conn.poll(0):
+                        raise RuntimeError(f"a worker died on job {job} (exit {proc.exitcode})")
+                continue
+            for conn in ready:
+                proc, job = busy.pop(conn)
+                try:
+                    status, i, payload = conn.recv()
+                except EOFError:
+                    raise RuntimeError(f"a worker died on job {job} (exit {proc.exitcode})") \
+                        from None
+                if status != "ok":
+                    raise RuntimeError(f"job {i} failed in a worker: {payload}")
+                results[i] = payload
+                if progress is not None:
+                    progress(len(results), n)
+                if nxt < n:
+                    conn.send(nxt)
+                    busy[conn] = (proc, nxt)
+                    nxt += 1
+    finally:
+        for conn in conns:
+            try:
+                conn.send(None)
+            except (OSError, ValueError):
+                pass
+            conn.close()
+        for proc in procs:
+            proc.join(0.5)
+            if proc.is_alive():
+                proc.terminate()
+                proc.join(1.0)
+    return [results[i] for i in range(n)]
