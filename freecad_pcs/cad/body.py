@@ -354,12 +354,16 @@ def _loop_inner_point(outline: np.ndarray) -> np.ndarray | None:
 def _helix_sense(obj, feature: dict, loops: list[dict]) -> tuple[bool, bool | None] | None:
     """``(advances, handed)`` of a built helix feature's added / cut shape, or None.
 
-    ``advances``: the shape's centre of mass lies along ``+v`` from the profile's (not grown
-    the wrong way); ``handed`` (only when it advances, else None): a point inside the profile,
-    turned by ``phi`` (a quarter turn, less on a short helix), is inside the shape at ``v +
-    pitch * phi / 2 pi`` (the module's convention, mirrored for ``left_handed``) and not when
-    turned by ``-phi``; None when both or neither are. None in all when the probe tells
-    nothing (no shape, no inner point), so nothing is flipped.
+    A point inside the profile, turned by ``phi`` (a quarter turn, less on a short helix)
+    about the axis, is inside the shape at ``v + pitch * phi / 2 pi`` when the helix grows
+    along ``+v`` with the FEATURE's hand (the module's convention, mirrored for
+    ``left_handed``); at ``-phi`` when it grows along ``+v`` with the other hand; at ``-phi``
+    and ``v - pitch * phi / 2 pi``, or ``+phi`` and ``v - ...``, when it grows the wrong way.
+    ``advances``: a probe along ``+v`` is inside, or none along ``-v`` is; ``handed`` (only
+    when it advances, else None): the feature's hand is inside and the other not, None when
+    both or neither are. None when no probe is inside (or there is no shape, no inner point):
+    then nothing is flipped. Four point probes (about 25 ms each on a thread) where the
+    centre of mass took 0.4 s.
     """
     try:
         shape = obj.AddSubShape.copy()
@@ -371,20 +375,22 @@ def _helix_sense(obj, feature: dict, loops: list[dict]) -> tuple[bool, bool | No
         if inner is None:
             return None
         plane = feature["plane"]
-        origin, _, ydir, _ = geometry.plane_frame(plane)
         pitch, height = float(feature["pitch"]), float(feature["height"])
-        com = np.array(tuple(shape.Solids[0].CenterOfMass))
-        advances = float((com - origin) @ ydir) > float(inner[1])
-        if not advances:
-            return False, None
         sign = -1.0 if feature.get("left_handed", False) else 1.0
         phi = min(math.pi / 2.0, math.pi * height / pitch)
         dv = pitch * phi / (2.0 * math.pi)
         tol = 1e-9 * shape.BoundBox.DiagonalLength
-        u, v = float(inner[0]), float(inner[1]) + dv
-        right = shape.isInside(geometry.vec(helix_point(plane, u, sign * phi, v)), tol, False)
-        mirrored = shape.isInside(geometry.vec(helix_point(plane, u, -sign * phi, v)), tol,
-                                  False)
+        u, v = float(inner[0]), float(inner[1])
+
+        def inside(turn, rise):
+            return bool(shape.isInside(geometry.vec(helix_point(plane, u, turn, v + rise)),
+                                       tol, False))
+
+        right, mirrored = inside(sign * phi, dv), inside(-sign * phi, dv)
+        if not (right or mirrored):
+            if inside(-sign * phi, -dv) or inside(sign * phi, -dv):
+                return False, None
+            return None
     except (RuntimeError, Part.OCCError, ValueError):
         return None
     return True, (None if right == mirrored else right)
