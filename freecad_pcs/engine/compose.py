@@ -48,6 +48,7 @@ from scipy import sparse
 from scipy.sparse import csgraph
 
 from freecad_pcs.engine import occupancy
+from freecad_pcs.engine.parallel import fork_map
 from freecad_pcs.engine.slices import (MeshSlicer, Raster, contour_loops, frame_of, loop_area,
                                        self_intersects, to_2d)
 
@@ -1208,6 +1209,7 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
         if residual is not None:
             residual.append(body.points[state != body.occ])
         memo = cache.setdefault("loops", {})
+        _prefill_loops(seq, cands, dir_objs, body, params, memo, workers)
         feats = _designer_form(seq, cands, dir_objs, body, params, memo)
         intent = snap_features(feats, body.diag, params.snap_tol) if params.snap else None
         feats_iou = score
@@ -1224,6 +1226,7 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
                            "candidates": len(cands), "design_intent": intent,
                            "grid": list(body.grid.shape)})
         if alt is not None and alt[0]:
+            _prefill_loops(alt[0], cands, dir_objs, body, params, memo, workers)
             alt_feats = _designer_form(alt[0], cands, dir_objs, body, params, memo)
             if params.snap:
                 snap_features(alt_feats, body.diag, params.snap_tol)
@@ -1265,7 +1268,6 @@ def _direction_jobs(plan, sets, params, cache: dict, workers: int, check) -> Non
     (:func:`parallel.fork_map`): the jobs are independent, so the result is the same as one
     after the other. The bodies stay in the parent: a direction comes back without its body
     and gets it back here."""
-    from freecad_pcs.engine.parallel import fork_map
     from freecad_pcs.engine.types import Cancelled
 
     jobs, keys = [], []
@@ -1480,36 +1482,88 @@ def _smooth_loop(q, corner: bool = False) -> dict:
 def _designer_loops(qs_in, size, free_tol, memo) -> list[dict]:
     """``{"points2d", "primitive"}`` per loop: lines, arcs and circles where the loop is
     made of them (:func:`segment_loop`), else a fitted primitive of the (thinned) points."""
-    from freecad_pcs.engine.profiles import fit_primitive
-    from freecad_pcs.engine.segment import segment_loop
-
     loops = []
     for q in qs_in:
-        key = (q.shape, q.tobytes(), size, free_tol)
+        key = _loop_key(q, size, free_tol)
         if memo is not None and key in memo:
             loops.append(copy.deepcopy(memo[key]))
             continue
-        qs = simplify_loop(q, 2e-4 * size)
-        prim = None
-        try:
-            # lines, arcs and circles from the raw slice loop (its exact CAD vertices)
-            prim = segment_loop(q)
-        except (ValueError, np.linalg.LinAlgError, FloatingPointError):
-            prim = None
-        if prim is None:
-            if free_tol > 2e-4 * size:
-                thin = simplify_loop(q, free_tol)
-                # thinning may cut across a narrow neck: keep the finer loop then
-                if not self_intersects(thin) or self_intersects(qs):
-                    qs = thin
-            try:
-                prim = fit_primitive(qs, closed=True)
-            except (ValueError, np.linalg.LinAlgError, FloatingPointError):
-                prim = None
-        loops.append({"points2d": qs.tolist(), "primitive": prim})
+        loops.append(_designer_loop(q, size, free_tol))
         if memo is not None:
             memo[key] = copy.deepcopy(loops[-1])
     return loops
+
+
+def _loop_key(q, size, free_tol) -> tuple:
+    q = np.asarray(q)
+    return (q.shape, q.tobytes(), size, free_tol)
+
+
+def _designer_loop(q, size, free_tol) -> dict:
+    """One loop of :func:`_designer_loops` (no memo)."""
+    from freecad_pcs.engine.profiles import fit_primitive
+    from freecad_pcs.engine.segment import segment_loop
+
+    q = np.asarray(q)
+    qs = simplify_loop(q, 2e-4 * size)
+    prim = None
+    try:
+        # lines, arcs and circles from the raw slice loop (its exact CAD vertices)
+        prim = segment_loop(q)
+    except (ValueError, np.linalg.LinAlgError, FloatingPointError):
+        prim = None
+    if prim is None:
+        if free_tol > 2e-4 * size:
+            thin = simplify_loop(q, free_tol)
+            # thinning may cut across a narrow neck: keep the finer loop then
+            if not self_intersects(thin) or self_intersects(qs):
+                qs = thin
+        try:
+            prim = fit_primitive(qs, closed=True)
+        except (ValueError, np.linalg.LinAlgError, FloatingPointError):
+            prim = None
+    return {"points2d": qs.tolist(), "primitive": prim}
+
+
+def _prefill_loops(seq, cands, dirs, body, params, memo: dict, workers: int) -> None:
+    """Segment the selected features' loops (:func:`_designer_loop`) over ``workers``
+    processes into ``memo``, before :func:`_designer_form` reads them: the loops are
+    independent, and their segmentation was a third of the rocker arm's compose stage. The
+    same calls as :func:`_designer_form` makes (a loop it asks for that is not here is
+    computed there)."""
+    if workers <= 1:
+        return
+    free_tol = params.free_simplify * float(np.min(body.grid.step))
+    tasks = {}
+    for ci, _, _ in seq:
+        c = cands[ci]
+        if c.kind == "set":
+            if c.sweep["type"] != "loft":
+                q = np.asarray(c.sweep["loop2d"], dtype=float)
+                size = float(np.ptp(q, axis=0).max())
+                tasks.setdefault(_loop_key(q, size, min(free_tol, 0.01 * size)),
+                                 (q, size, min(free_tol, 0.01 * size)))
+            continue
+        size = dirs[c.direction].size
+        loops = [np.asarray(q) for q in c.loops2d]
+        if c.helix is not None:
+            loops += [np.asarray(q) for q in c.helix["loops2d"]]
+        for q in loops:
+            tasks.setdefault(_loop_key(q, size, free_tol), (q, size, free_tol))
+    todo = [(k, t) for k, t in tasks.items() if k not in memo]
+    if len(todo) < 2:
+        return
+    _JOBS.update(loops=[t for _, t in todo])
+    try:
+        out = fork_map(_loop_job, len(todo), workers)
+    finally:
+        _JOBS.clear()
+    for (key, _), loop in zip(todo, out):
+        memo[key] = loop
+
+
+def _loop_job(i: int) -> dict:
+    return _designer_loop(*_JOBS["loops"][i])
 
 
 def _flip_v(loops: list[dict]) -> list[dict]:

@@ -553,21 +553,22 @@ def test_a_boss_on_a_shaft_is_not_in_its_meridian():
 def test_two_workers_give_the_same_model(monkeypatch):
     """The directions' layers and candidates over two forked processes
     (``compose(workers=2)``): the same model, byte for byte, as in one."""
-    from freecad_pcs.engine import parallel
-
     v, f = plate_part()
     v, f = compose.prepare_for_compose(v, f)
     one = compose.compose(v, f)
     calls = []
-    real = parallel.fork_map
+    real = compose.fork_map
 
     def counting(fn, n, workers, **kw):
-        calls.append((n, workers))
+        calls.append((fn.__name__, n, workers))
         return real(fn, n, workers, **kw)
 
-    monkeypatch.setattr(parallel, "fork_map", counting)
+    monkeypatch.setattr(compose, "fork_map", counting)
     two = compose.compose(v, f, workers=2)
-    assert calls and calls[0][0] >= 3 and calls[0][1] == 2  # the jobs did go to two workers
+    # the directions and the selected loops did go to two workers
+    jobs = {name: (n, w) for name, n, w in calls}
+    assert jobs["_direction_job"][0] >= 3 and jobs["_direction_job"][1] == 2
+    assert jobs["_loop_job"][0] >= 2 and jobs["_loop_job"][1] == 2
     one.pop("seconds")
     two.pop("seconds")
     assert json.dumps(one, sort_keys=True) == json.dumps(two, sort_keys=True)
