@@ -1,7 +1,7 @@
 """Recovered dimensions of the FreeCAD-made parts (issue 11): do the true round values appear?
 
     freecadcmd benchmarks/make_cad_parts.py ...   # first (PCS_PARTS_OUT=DIR, see its docstring)
-    .venv/bin/python benchmarks/eval_dims.py DIR
+    .venv/bin/python benchmarks/eval_dims.py DIR [--engine]
 
 For every part of DIR (``<kind>_<seed>.json`` beside its STL) the engine composes the model
 and every true dimension of ``info["dims"]`` (lengths, widths, thicknesses, diameters; not
@@ -9,6 +9,11 @@ positions, counts or chamfers) is looked up among the model's values: Pad / Pock
 circle diameters, rectangle width / height, segment lengths, arc radii, each loop's overall
 width and height, a hexagon's across-flats, a revolve profile's radii and heights. Prints how
 many are within 0.5 % and how many equal the round value (after design-intent snapping).
+
+``--engine`` runs the whole engine (sections and sets first, as ``reconstruct`` does) instead
+of the compose stage alone, so the sets' features count too: a pipe's path (its lines'
+lengths, its arcs' radii), a helix's pitch and height, a circle's radius as well as its
+diameter.
 """
 
 import glob
@@ -52,7 +57,7 @@ def model_values(model) -> np.ndarray:
                 q = np.array(lp["points2d"])
                 vals += list(np.ptp(q, axis=0))  # the loop's overall width and height
                 if p.get("type") == "circle":
-                    vals.append(2 * p["radius"])
+                    vals += [2 * p["radius"], p["radius"]]
                 for k in ("width", "height"):
                     if isinstance(p.get(k), (int, float)):
                         vals.append(p[k])
@@ -71,18 +76,32 @@ def model_values(model) -> np.ndarray:
                         vals += [2 * sg["radius"], sg["radius"]]
                     if ft["type"] == "revolve":  # (r, z): radii and heights
                         vals += [2 * abs(a[0]), abs(a[1])]
+            if ft["type"] == "helix":
+                vals += [ft["pitch"], ft["height"]]
+            for sg in (ft.get("path_sketch") or {}).get("segments", []):
+                if sg["type"] == "arc":
+                    vals.append(sg["radius"])
+                else:
+                    vals.append(float(np.linalg.norm(np.subtract(sg["end"], sg["start"]))))
     return np.array(vals) if vals else np.zeros(1)
 
 
-def main(folder: str) -> int:
+def main(folder: str, engine: bool = False) -> int:
     total = recovered = exact = 0
     misses = []
     for path in sorted(glob.glob(os.path.join(folder, "*_[0-9].json"))):
         with open(path, encoding="utf-8") as fh:
             info = json.load(fh)
-        v, f = meshprep.load_mesh_arrays(path[:-5] + ".stl")
-        v, f = compose.prepare_for_compose(v, f)
-        vals = model_values(compose.compose(v, f))
+        if engine:
+            from freecad_pcs.engine.pipeline import AnalysisParams, analyze_mesh
+
+            res, _ = analyze_mesh(path[:-5] + ".stl", AnalysisParams(
+                workers=AnalysisParams.command_line_workers()))
+            vals = model_values(res.model)
+        else:
+            v, f = meshprep.load_mesh_arrays(path[:-5] + ".stl")
+            v, f = compose.prepare_for_compose(v, f)
+            vals = model_values(compose.compose(v, f))
         for key, d in true_dims(info["dims"]):
             total += 1
             j = int(np.argmin(np.abs(vals - d)))
@@ -102,4 +121,5 @@ def main(folder: str) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1] if len(sys.argv) > 1 else "cadparts"))
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    sys.exit(main(args[0] if args else "cadparts", engine="--engine" in sys.argv[1:]))

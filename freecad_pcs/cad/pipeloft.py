@@ -188,7 +188,17 @@ def make_spine(doc, feature: dict, name: str, body=None):
 
 
 def _spine(doc, feature, name, body, pts, plane, made):
-    """:func:`make_spine`'s work; every object it makes goes into ``made`` at once."""
+    """:func:`make_spine`'s work; every object it makes goes into ``made`` at once.
+
+    A path the engine fitted to the mesh as lines and arcs (``feature["path_sketch"]``,
+    :func:`freecad_pcs.engine.pathfit.refine_path`, its values snapped) is drawn as that
+    chain in its plane; another planar path is cut into lines and arcs here
+    (:func:`_draw_segmented`)."""
+    chain = feature.get("path_sketch")
+    if plane is not None and chain and chain.get("segments"):
+        plane = chain["plane"]
+    else:
+        chain = None
     if plane is not None:
         sk = (body.newObject("Sketcher::SketchObject", "Sketch") if body is not None
               else doc.addObject("Sketcher::SketchObject", "Sketch"))
@@ -201,7 +211,9 @@ def _spine(doc, feature, name, body, pts, plane, made):
             geo = sk.addGeometry(Part.LineSegment(geometry.vec(q[0]), geometry.vec(q[-1])),
                                  False)
         else:
-            drawn = _draw_segmented(sk, q)
+            drawn = _draw_segmented(sk, q, None if chain is None else
+                                    {"type": "polygon", "name": "path",
+                                     "segments": chain["segments"]})
             if drawn:
                 return sk, [f"Edge{k + 1}" for k in range(len(sk.Shape.Edges))], made
             geo = sk.addGeometry(geometry.interpolate_bspline(q, closed=False), False)
@@ -231,16 +243,17 @@ def _spine(doc, feature, name, body, pts, plane, made):
 PATH_TOLERANCE = 1e-3
 
 
-def _draw_segmented(sk, q: np.ndarray) -> bool:
-    """Draw a planar path as lines and arcs (``segment.segment_path``), tangent where they
-    run smoothly, with their lengths and radii as the sketch's dimensions, as a designer
-    draws a bent rod's path; False (nothing drawn) when no short chain fits or the solver
-    refuses it."""
+def _draw_segmented(sk, q: np.ndarray, prim: dict | None = None) -> bool:
+    """Draw a planar path as lines and arcs (``prim``, else ``segment.segment_path`` of the
+    points ``q``), tangent where they run smoothly, with their lengths and radii as the
+    sketch's dimensions, as a designer draws a bent rod's path; False (nothing drawn) when
+    no short chain fits or the solver refuses it."""
     from freecad_pcs.cad import sketch
     from freecad_pcs.engine.segment import segment_path
 
     size = float(np.linalg.norm(np.ptp(q, axis=0)))
-    prim = segment_path(q, PATH_TOLERANCE * size)
+    if prim is None:
+        prim = segment_path(q, PATH_TOLERANCE * size)
     if prim is None or len(prim["segments"]) < 2:
         return False
     n_geo = len(sk.Geometry)

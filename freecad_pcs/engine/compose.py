@@ -1462,6 +1462,7 @@ def _set_feature(c, it, k, body, free_tol, memo) -> dict:
         feat["loops"] = _designer_loops([q], size, min(free_tol, 0.01 * size), memo)
     if kind == "pipe":
         feat["path"] = [list(map(float, p)) for p in sw["path"]]
+        _fit_pipe_path(feat, body)
     elif kind == "revolve":
         feat["angle"] = float(sw["angle"])
     elif kind == "helix":
@@ -1470,6 +1471,37 @@ def _set_feature(c, it, k, body, free_tol, memo) -> dict:
     feat["gain"] = float(it["gain"])
     feat["source"] = c.source
     return feat
+
+
+def _fit_pipe_path(feat: dict, body) -> None:
+    """A planar pipe path as lines and arcs fitted to the mesh (:func:`pathfit.refine_path`),
+    in place: ``feat["path_sketch"]`` (the chain and its plane, for the path's sketch), the
+    path along that chain, the profile's origin on its start, and a circular profile's
+    radius the tube's fitted one (when within 2 % of it). Left as it is when the path is 3D,
+    straight, or no chain fits the mesh."""
+    from freecad_pcs.engine.pathfit import refine_path
+
+    loop = feat["loops"][0] if feat["loops"] else None
+    if loop is None:
+        return
+    prim = loop.get("primitive") or {}
+    pts = np.asarray(loop["points2d"], dtype=float)
+    r0 = float(prim["radius"]) if prim.get("type") == "circle" else \
+        0.5 * float(np.ptp(pts, axis=0).max())
+    fit = refine_path(feat["path"], r0, body.v, body.fn, body.fc, body.fa)
+    if fit is None:
+        return
+    feat["path"] = fit["path"]
+    feat["plane"]["origin"] = list(fit["path"][0])
+    feat["path_sketch"] = {k: fit[k] for k in ("plane", "segments", "points2d", "sigma",
+                                               "radius", "caps", "vertices")}
+    if prim.get("type") == "circle" and abs(fit["radius"] - r0) <= 0.02 * r0:
+        # the tube's radius from its vertices, the circle on the path
+        c = np.asarray(prim["center2d"], dtype=float)
+        prim["radius"] = float(fit["radius"])
+        prim["fit_error"] = float(fit["sigma"])
+        prim["center2d"] = [0.0, 0.0]
+        loop["points2d"] = (pts - c).tolist()
 
 
 def _smooth_loop(q, corner: bool = False) -> dict:
@@ -1671,6 +1703,8 @@ def snap_features(feats: list[dict], size: float, rel_tol: float = 2e-5, _sn=Non
             # what the grid resolves; the search steps 0.01 %)
             ft["pitch"] = sn(float(ft["pitch"]), max(base_tol, 1e-3 * float(ft["pitch"])))
             ft["height"] = sn(float(ft["height"]))
+        if ft["type"] == "pipe" and ft.get("path_sketch"):
+            _snap_pipe_path(ft, sn, base_tol)
         arc_centres = [np.asarray(sg["center"], dtype=float) for lp in ft["loops"]
                        for sg in (lp.get("primitive") or {}).get("segments", [])
                        if sg.get("type") == "arc"]
@@ -1699,6 +1733,25 @@ def snap_features(feats: list[dict], size: float, rel_tol: float = 2e-5, _sn=Non
                             else (float(ext[1]), float(ext[0])))
                     prim["center2d"] = (0.5 * (pts.min(axis=0) + pts.max(axis=0))).tolist()
     return sn.summary() if _sn is None else {}
+
+
+def _snap_pipe_path(ft: dict, sn, base_tol: float) -> None:
+    """A fitted pipe path's lengths, radii and angles as designed (:func:`segment.snap_path`,
+    the uncertainty from the fit's residuals), in place; the path's points follow. The values
+    before and after, and whether the snapped chain was kept, go into ``path_sketch``."""
+    from freecad_pcs.engine.pathfit import chain_points
+    from freecad_pcs.engine.segment import snap_path
+
+    ps = ft["path_sketch"]
+    prim, rep = snap_path({"type": "polygon", "segments": ps["segments"]}, ps["points2d"], sn,
+                          base_tol, sigma=ps["sigma"])
+    ps["snapped"] = not rep["kept"]
+    ps["values"] = [[k, float(a), float(b)] for k, a, b in rep["values"]]
+    if rep["kept"]:
+        return
+    ps["segments"] = prim["segments"]
+    ft["path"] = chain_points(prim["segments"], ps["plane"], 0.5 * ps["radius"])
+    ft["plane"]["origin"] = list(ft["path"][0])
 
 
 def _shape_word(loops, role: str = "cut") -> str:

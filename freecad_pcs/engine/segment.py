@@ -1060,3 +1060,122 @@ def _on_carrier(car, x) -> np.ndarray:
     d = x - car[1]
     r = float(np.linalg.norm(d))
     return car[1] + d * (car[2] / r) if r > 0 else x
+
+
+#: A snapped path may lie this many times farther (max distance) from its points than the
+#: fitted one, plus :data:`PATH_SNAP_SLACK` of the noise (see :func:`snap_path`).
+PATH_SNAP_GROWTH = 2.0
+PATH_SNAP_SLACK = 3.0
+
+
+def _rotate(v: np.ndarray, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1]])
+
+
+def _arc_sweep(seg: dict) -> float:
+    """An arc's sweep (radians, positive) from its start to its end in its sense."""
+    cc = np.asarray(seg["center"], dtype=float)
+    a0 = math.atan2(seg["start"][1] - cc[1], seg["start"][0] - cc[0])
+    a1 = math.atan2(seg["end"][1] - cc[1], seg["end"][0] - cc[0])
+    return (a1 - a0) % (2 * math.pi) if seg["ccw"] else (a0 - a1) % (2 * math.pi)
+
+
+def snap_path(prim: dict, points2d, snap, base_tol: float = 0.0,
+              sigma: float | None = None) -> tuple[dict, dict]:
+    """A pipe path's lines and arcs (:func:`segment_path`) with their values as designed:
+    ``(primitive, report)``.
+
+    The chain is walked again from its start, in its first direction: each line's length,
+    each arc's radius and sweep (degrees), and each corner's turn, snapped by ``snap(value,
+    tol)`` (an :class:`~freecad_pcs.engine.snap.Snapper`, or any callable), angles to whole,
+    half, tenth ... degrees (:func:`~freecad_pcs.engine.snap.snap_value` in degrees), then
+    the next piece starts where
+    the snapped one ends, tangent where the fitted chain was. So a bent rod's path comes back
+    as 30 / R 39 / 90 deg / 45, not 29.65 / 38.99 / 89.7 / 45.3.
+
+    Uncertainties, from ``sigma`` (the fit's residual RMS; default: the points' RMS
+    distance to the fitted chain), ``n = 3 sigma``, at least ``base_tol``: a radius ``n``; a
+    line's length ``sqrt(2 R n)`` next to a tangent arc of radius ``R`` (where a line runs
+    into an arc, a sag of ``n`` hides a shift of the tangent point by that much), else
+    ``n``; an arc's sweep or a corner's turn that length over the radius (or ``n`` over the
+    line's length), in degrees.
+
+    The snapped chain is kept only when its points' largest distance to it is at most
+    :data:`PATH_SNAP_GROWTH` times the fitted one's plus :data:`PATH_SNAP_SLACK` sigma: else
+    the fitted chain comes back unchanged (``report["kept"]`` True); ``sigma`` there is the
+    points' own. ``report``: the values ``(what, before, after)``, ``sigma``, the largest
+    distances before and after.
+    """
+    from freecad_pcs.engine.snap import snap_value
+
+    def degrees(x, tol):
+        return snap_value(x, 1.0, tol)
+
+    segs = prim["segments"]
+    q = np.asarray(points2d, dtype=float)
+    d0 = _segment_distances(q, segs)
+    spread = float(np.sqrt(np.mean(d0 ** 2)))
+    sigma = spread if sigma is None else float(sigma)
+    n = max(float(base_tol), PATH_SNAP_SLACK * sigma)
+    report = {"sigma": sigma, "max_before": float(d0.max()), "values": [], "kept": True}
+    if not n > 0:
+        return prim, report
+
+    def radius_of(k):
+        return float(segs[k]["radius"]) if 0 <= k < len(segs) and \
+            segs[k]["type"] == "arc" else None
+
+    pos = np.asarray(segs[0]["start"], dtype=float)
+    dirn = _direction(segs[0], False)
+    out = []
+    for k, sg in enumerate(segs):
+        if k > 0 and not segs[k - 1].get("tangent"):
+            a, b = _direction(segs[k - 1], True), _direction(sg, False)
+            turn = math.atan2(float(_cross(a, b)), float(a @ b))
+            span = min(float(np.linalg.norm(np.subtract(sg["end"], sg["start"]))),
+                       float(np.linalg.norm(np.subtract(segs[k - 1]["end"],
+                                                        segs[k - 1]["start"]))))
+            tol_deg = math.degrees(n / max(span, 1e-300))
+            turn_s = math.copysign(math.radians(degrees(math.degrees(abs(turn)), tol_deg)),
+                                   turn)
+            report["values"].append(("turn", math.degrees(abs(turn)),
+                                     math.degrees(abs(turn_s))))
+            dirn = _rotate(dirn, turn_s)
+        if sg["type"] == "line":
+            length = float(np.linalg.norm(np.subtract(sg["end"], sg["start"])))
+            tol = n
+            for j in (k - 1, k + 1):
+                r = radius_of(j)
+                tangent = segs[min(j, k)].get("tangent")
+                if r is not None and tangent:
+                    tol = max(tol, math.sqrt(2.0 * r * n))
+            length_s = snap(length, tol)
+            report["values"].append(("length", length, length_s))
+            end = pos + dirn * length_s
+            seg = _line(pos, end)
+        else:
+            r = float(sg["radius"])
+            r_s = snap(r, n)
+            sweep = _arc_sweep(sg)
+            tol_deg = math.degrees(max(n, math.sqrt(2.0 * r * n)) / max(r, 1e-300))
+            sweep_s = math.radians(degrees(math.degrees(sweep), tol_deg))
+            report["values"] += [("radius", r, r_s),
+                                 ("sweep", math.degrees(sweep), math.degrees(sweep_s))]
+            side = 1.0 if sg["ccw"] else -1.0
+            centre = pos + side * r_s * np.array([-dirn[1], dirn[0]])
+            end = centre + _rotate(pos - centre, side * sweep_s)
+            seg = _arc(pos, end, centre, r_s, sg["ccw"])
+            dirn = _rotate(dirn, side * sweep_s)
+        seg["tangent"] = bool(sg.get("tangent"))
+        out.append(seg)
+        pos = np.asarray(seg["end"], dtype=float)
+    d1 = _segment_distances(q, out)
+    report["max_after"] = float(d1.max())
+    if not d1.max() <= PATH_SNAP_GROWTH * d0.max() + PATH_SNAP_SLACK * spread:
+        return prim, report
+    report["kept"] = False
+    snapped = dict(prim)
+    snapped["segments"] = out
+    snapped["fit_error"] = float(np.sqrt(np.mean(d1 ** 2)))
+    return snapped, report

@@ -153,6 +153,47 @@ class TestPipe(Case):
         self.assertNear(self.solid(out).Volume, math.pi * R * R * (30.0 + 30.0 * math.pi / 2),
                         0.01, "the bend redesigned")
 
+    def test_the_engine_s_fitted_chain_is_drawn_as_given(self):
+        """A path the engine fitted and snapped (``path_sketch``: line 20, arc R 39 by 90
+        degrees, line 45, tangent; the sketch starts at its origin along +x): drawn as those
+        three pieces with exactly those values as its dimensions, fully constrained; the
+        tube's volume is the wire's length times its section; a Length redesigned moves it."""
+        from freecad_pcs.engine.pathfit import chain_points
+
+        segs = [{"type": "line", "start": [0.0, 0.0], "end": [20.0, 0.0], "tangent": True},
+                {"type": "arc", "start": [20.0, 0.0], "end": [59.0, 39.0],
+                 "center": [20.0, 39.0], "radius": 39.0, "ccw": True, "tangent": True},
+                {"type": "line", "start": [59.0, 39.0], "end": [59.0, 84.0], "tangent": False}]
+        plane = {"origin": [5.0, 6.0, 7.0], "normal": [0.0, 0.0, 1.0], "xdir": [1.0, 0.0, 0.0]}
+        path = chain_points(segs, plane, 2.0)
+        # the engine's centroid path beside it, off by a little (what the fit corrected)
+        ft = pipe([list(np.add(p, [0.0, 0.2, 0.0])) for p in path])
+        ft["path"] = path
+        ft["plane"]["origin"] = path[0]
+        ft["path_sketch"] = {"plane": plane, "segments": segs, "sigma": 0.0, "radius": R}
+        out = self.build([ft])
+        f = out["features"][0]
+        self.assertTrue(f["ok"], f)
+        self.assertTrue(f["fully_constrained"])
+        spine = f["object"].Spine[0]
+        kinds = [type(g).__name__ for g in spine.Geometry]
+        self.assertEqual(kinds, ["LineSegment", "ArcOfCircle", "LineSegment"], kinds)
+        named = {c.Name: c.Value for c in spine.Constraints if c.Name}
+        self.assertAlmostEqual(named["Radius"], 39.0, places=6)
+        lengths = sorted(v for k, v in named.items() if k.startswith("Length"))
+        for got, want in zip(lengths, [20.0, 45.0]):
+            self.assertAlmostEqual(got, want, places=6)
+        self.assertEqual(len(lengths), 2)
+        start = spine.Placement.multVec(spine.Geometry[0].StartPoint)
+        self.assertLess((start - FreeCAD.Vector(5.0, 6.0, 7.0)).Length, 1e-6)
+        wire = 20.0 + 45.0 + 39.0 * math.pi / 2
+        self.assertNear(self.solid(out).Volume, math.pi * R * R * wire, 0.002, "tube")
+        name = [k for k, v in named.items() if k.startswith("Length") and abs(v - 45.0) < 1e-6]
+        spine.setDatum(name[0], FreeCAD.Units.Quantity(60.0, FreeCAD.Units.Length))
+        self.doc.recompute()
+        self.assertNear(self.solid(out).Volume, math.pi * R * R * (wire + 15.0), 0.002,
+                        "the second leg redesigned")
+
     def test_3d_path_is_bound_into_the_body(self):
         path = arc_path(lift=12.0)
         out = self.build([pipe(path)])
