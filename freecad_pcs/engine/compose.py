@@ -1462,7 +1462,7 @@ def _set_feature(c, it, k, body, free_tol, memo) -> dict:
         feat["loops"] = _designer_loops([q], size, min(free_tol, 0.01 * size), memo)
     if kind == "pipe":
         feat["path"] = [list(map(float, p)) for p in sw["path"]]
-        _fit_pipe_path(feat, body)
+        _fit_pipe_path(feat, body, sw.get("fit"))
     elif kind == "revolve":
         feat["angle"] = float(sw["angle"])
     elif kind == "helix":
@@ -1473,9 +1473,10 @@ def _set_feature(c, it, k, body, free_tol, memo) -> dict:
     return feat
 
 
-def _fit_pipe_path(feat: dict, body) -> None:
-    """A planar pipe path as lines and arcs fitted to the mesh (:func:`pathfit.refine_path`),
-    in place: ``feat["path_sketch"]`` (the chain and its plane, for the path's sketch), the
+def _fit_pipe_path(feat: dict, body, fit: dict | None = None) -> None:
+    """A planar pipe path as lines and arcs fitted to the mesh (:func:`pathfit.refine_path`;
+    ``fit``: the one the candidate's tube was made along, :func:`setcands._fitted`), in
+    place: ``feat["path_sketch"]`` (the chain and its plane, for the path's sketch), the
     path along that chain, the profile's origin on its start, and a circular profile's
     radius the tube's fitted one (when within 2 % of it). Left as it is when the path is 3D,
     straight, or no chain fits the mesh."""
@@ -1488,13 +1489,14 @@ def _fit_pipe_path(feat: dict, body) -> None:
     pts = np.asarray(loop["points2d"], dtype=float)
     r0 = float(prim["radius"]) if prim.get("type") == "circle" else \
         0.5 * float(np.ptp(pts, axis=0).max())
-    fit = refine_path(feat["path"], r0, body.v, body.fn, body.fc, body.fa)
+    if fit is None:
+        fit = refine_path(feat["path"], r0, body.v, body.fn, body.fc, body.fa)
     if fit is None:
         return
-    feat["path"] = fit["path"]
+    feat["path"] = copy.deepcopy(fit["path"])
     feat["plane"]["origin"] = list(fit["path"][0])
-    feat["path_sketch"] = {k: fit[k] for k in ("plane", "segments", "points2d", "sigma",
-                                               "radius", "caps", "vertices")}
+    feat["path_sketch"] = {k: copy.deepcopy(fit[k]) for k in (
+        "plane", "segments", "points2d", "sigma", "radius", "caps", "vertices")}
     if prim.get("type") == "circle" and abs(fit["radius"] - r0) <= 0.02 * r0:
         # the tube's radius from its vertices, the circle on the path
         c = np.asarray(prim["center2d"], dtype=float)

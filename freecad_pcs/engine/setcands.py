@@ -76,6 +76,18 @@ class Tube:
         self.corner = False  # a loft's sections start at a sharp corner
         self.helix = None  # a coil's frame (:func:`helix_tube`)
 
+    def _widening(self) -> np.ndarray:
+        """Per station: 1 + reach x the path's curvature there (the larger of its two
+        neighbouring steps'), the slab half-width factor of :meth:`inside`."""
+        S = len(self.centres)
+        if S < 2:
+            return np.ones(S)
+        step = np.linalg.norm(np.diff(self.centres, axis=0), axis=1)
+        turn = np.linalg.norm(np.diff(self.T, axis=0), axis=1)
+        kappa = turn / np.maximum(step, 1e-300)
+        k = np.maximum(np.concatenate([kappa[:1], kappa]), np.concatenate([kappa, kappa[-1:]]))
+        return 1.0 + self.reach * k
+
     def inside(self, pts: np.ndarray, stations: bool = False):
         """(k,) bool: which of ``pts`` (k, 3) lie in the tube; with ``stations``, also each
         point's station (-1 outside)."""
@@ -108,7 +120,10 @@ class Tube:
             s = s2
         rel = pts[cand] - self.centres[s]
         a = np.einsum("ij,ij->i", rel, self.T[s])
-        near = np.abs(a) <= self.half[s] * (1 + 1e-9)
+        # where the path bends, the station planes fan out: a point on the outer side, a
+        # profile's reach from the centre line, lies up to (1 + reach * curvature) half-steps
+        # from its nearest plane (a bent rod, r / R = 0.2, missed 2.4 % of its grid there)
+        near = np.abs(a) <= self.half[s] * self._widening()[s] * (1 + 1e-9)
         # flat caps at the first and last stations (not half a step beyond them)
         tiny = 1e-9 * float(self.half.max())
         near &= ~((s == 0) & (a * np.sign(g[0]) < -tiny))
@@ -631,6 +646,46 @@ def _centroid(q: np.ndarray) -> np.ndarray:
     return np.array([((x + xn) * cr).sum(), ((y + yn) * cr).sum()]) / (6 * a)
 
 
+#: A sweep's tube along its path fitted to the mesh (:func:`_fitted`) is kept unless it
+#: agrees with the grid by this much less than the centroids' tube.
+FIT_LOSS = 0.002
+
+
+def _fitted(p: dict, tube, cell: float, points, occ, slicer):
+    """``(tube, fit)``: the sweep's tube along its path fitted to the mesh as lines and arcs
+    (:func:`pathfit.refine_path`; its ends on the caps, where the mesh has them, else grown
+    as before), when that agrees with the grid at least as well (to :data:`FIT_LOSS`); else
+    the tube as it was and None. So the selection weighs the Pipe the builder will make
+    (a bent rod's tube along its centroids missed slivers that Pads then filled)."""
+    from freecad_pcs.engine.pathfit import refine_path
+
+    r0 = 0.5 * float(np.ptp(np.asarray(tube.polys[0]), axis=0).max())
+    fn, fc, fa = _face_data(slicer)
+    fit = refine_path(tube.centres, r0, slicer.v, fn, fc, fa)
+    if fit is None:
+        return tube, None
+    p2 = dict(p, path=fit["path"])
+    if all(fit["caps"]):
+        new = sweep_tube(p2, cell, (0.0, 0.0))
+    else:
+        new = _grow(lambda e: sweep_tube(p2, cell, e), points, occ, cell)
+    if new is None or _iou(new, points, occ) < _iou(tube, points, occ) - FIT_LOSS:
+        return tube, None
+    return new, fit
+
+
+def _face_data(slicer):
+    """The slicer's mesh's face normals, centroids and areas (kept on it)."""
+    got = getattr(slicer, "_pcs_face_data", None)
+    if got is None:
+        tri = slicer.v[slicer.f]
+        cr = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        fa = 0.5 * np.linalg.norm(cr, axis=1)
+        got = (cr / np.maximum(2 * fa, 1e-300)[:, None], tri.mean(axis=1), fa)
+        slicer._pcs_face_data = got
+    return got
+
+
 def _solid(kind, p, cell, points=None, occ=None, slicer=None):
     if kind == "sweep":
         if slicer is not None:
@@ -638,6 +693,9 @@ def _solid(kind, p, cell, points=None, occ=None, slicer=None):
         tube = _grow(lambda e: sweep_tube(p, cell, e), points, occ, cell)
         if tube is None:
             return None, None
+        fit = None
+        if slicer is not None and occ is not None:
+            tube, fit = _fitted(p, tube, cell, points, occ, slicer)
         # the path's points a profile size apart (at most 60): a B-spline through every
         # station's centre wiggles with their noise, and OCC's pipe then fails ("command not
         # done" on a bent rod whose path points were 2 mm apart, 6 mm thick)
@@ -647,9 +705,10 @@ def _solid(kind, p, cell, points=None, occ=None, slicer=None):
         n_pts = max(2, int(round(cum[-1] / gap)) + 1)
         keep = np.unique(np.searchsorted(cum, np.linspace(0.0, cum[-1], n_pts)).clip(
             0, len(cum) - 1))
+        path = fit["path"] if fit is not None else tube.centres[keep].tolist()
         return tube, {"type": "pipe", "plane": _plane_dict(tube.centres[0], tube.T[0],
                                                            tube.X[0]),
-                      "loop2d": tube.polys[0], "path": tube.centres[keep].tolist()}
+                      "loop2d": tube.polys[0], "path": path, "fit": fit}
     if kind == "loft":
         tube = _grow(lambda e: loft_tube(p, cell, e), points, occ, cell)
         if tube is not None and occ is not None and len(tube.sections) > 2:

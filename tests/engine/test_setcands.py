@@ -45,6 +45,25 @@ def test_straight_tube_holds_its_box():
     assert np.array_equal(ins, got) and np.all(where[ins] >= 0) and np.all(where[~ins] == -1)
 
 
+def test_a_bent_tube_holds_its_outer_side():
+    """A square 8 x 8 profile carried round a quarter circle of radius 20 (r / R = 0.2):
+    the station planes fan out on the outer side, and the points there are inside too
+    (without the slab widening 2-3 % of the volume was missed there)."""
+    R, h = 20.0, 4.0
+    t = np.linspace(0, math.pi / 2, 91)
+    P = np.stack([R * np.cos(t), R * np.sin(t), np.zeros_like(t)], axis=1)
+    T, X, Y = SC._transport(P, np.array([0.0, 0.0, 1.0]))
+    sq = np.array([[-h, -h], [h, -h], [h, h], [-h, h]])
+    tube = SC.Tube(P, T, X, Y, SC._halves(P), sq)
+    pts = _grid([-1, -1, -5], [26, 26, 5], 0.25)
+    rho = np.hypot(pts[:, 0], pts[:, 1])
+    want = (np.abs(rho - R) < h) & (np.abs(pts[:, 2]) < h) & (pts[:, 0] >= 0) & \
+        (pts[:, 1] >= 0)
+    got = tube.inside(pts)
+    assert np.count_nonzero(got & ~want) <= 0.003 * want.sum()
+    assert np.count_nonzero(want & ~got) <= 0.003 * want.sum()
+
+
 def test_transport_on_a_planar_arc_keeps_the_binormal():
     """Rotation-minimising frames on a plane curve: X starting along the plane's normal stays
     there (no twist), and the frames stay orthonormal."""
