@@ -85,6 +85,8 @@ def main(argv=None) -> int:
             continue
         ag = rep.get("agreement") or {}
         feats = rep.get("features") or []
+        links = [f for f in feats if f.get("ok") and f.get("type") == "link"]
+        feats = [f for f in feats if f.get("type") != "link"]
         ok = [f for f in feats if f.get("ok")]
         fc = sum(1 for f in ok if f.get("fully_constrained"))
         solids = (rep.get("part") or {}).get("solids", 0)
@@ -94,7 +96,8 @@ def main(argv=None) -> int:
         m2p, p2m = ag.get("mesh_to_model") or {}, ag.get("model_to_mesh") or {}
         dev = (f"{m2p.get('rms_pct', float('nan')):.2f} / {p2m.get('rms_pct', float('nan')):.2f}"
                if m2p else "")
-        print(f"| {name} | {len(ok)} of {len(feats)} | {solids} | "
+        more = f" + {len(links)} links" if links else ""
+        print(f"| {name} | {len(ok)} of {len(feats)}{more} | {solids} | "
               f"{iou if iou is None else f'{iou:.3f}'} | {dev} | "
               f"{100 * ag.get('unexplained_share', 1.0):.1f}% | {fc}/{len(ok)} | "
               f"{seconds:.1f} |")

@@ -159,12 +159,16 @@ def summary_line(rep: dict, seconds: float) -> str:
     part = rep.get("part") or {}
     agree = rep.get("agreement") or {}
     feats = rep.get("features")
+    links = 0
     if feats is not None:
-        built = sum(1 for f in feats if f.get("ok"))
+        built = sum(1 for f in feats if f.get("ok") and f.get("type") != "link")
+        links = sum(1 for f in feats if f.get("ok") and f.get("type") == "link")
     else:
         built = sum(1 for s in rep.get("sets", []) if s.get("feature"))
     text = f"{os.path.basename(rep.get('mesh', ''))}: {len(rep.get('sets', []))} sets, "
     text += f"{built} features"
+    if links:
+        text += f", {links} link{'s' if links != 1 else ''} (a body placed again)"
     if part.get("solids") is not None:
         text += f" ({part['solids']} solid{'s' if part['solids'] != 1 else ''})"
     if part.get("volume") is not None:
@@ -848,7 +852,8 @@ def _report(job, result, set_objs, built, shape, agree, timings, warnings,
             ft = gains.get((entry.get("body"), entry.get("id")), {})
             features.append({
                 "id": entry.get("id"), "body": entry.get("body"), "name": entry.get("name"),
-                "type": ft.get("type"), "role": ft.get("role"), "gain": ft.get("gain"),
+                "type": ft.get("type") or entry.get("type"), "role": ft.get("role"),
+                "gain": ft.get("gain"),
                 "source": ft.get("source"), "ok": bool(entry.get("ok")),
                 "error": entry.get("error"),
                 "object": entry["object"].Label if entry.get("object") is not None else None,

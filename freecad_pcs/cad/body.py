@@ -1122,10 +1122,24 @@ def build_model(doc, model: dict, mode: str = "body", name: str = "PcsPart",
         raise ValueError(f"model must be a dict with a list of bodies, got {type(model)}")
     bodies, features, solids = [], [], []
     n_bodies = len(model["bodies"])
+    by_id = {}  # body id -> its built result
     for bi, bdata in enumerate(model["bodies"]):
         bid = bdata.get("id", bi) if isinstance(bdata, dict) else bi
         label = name if n_bodies == 1 else f"{name} {bid}"
         feats = (bdata.get("features") if isinstance(bdata, dict) else None) or []
+        master = by_id.get(bdata.get("copy_of")) if isinstance(bdata, dict) else None
+        if mode == "body" and master is not None and _has_solid(master):
+            # the same part again, moved (a screw of five): a Link to the first one's Body,
+            # as a designer places one part several times; editing that Body edits all
+            link, entry = _link_body(doc, label, master, bdata, bid)
+            features.append(entry)
+            bodies.append(link)
+            by_id[bid] = link
+            if link is not None:
+                solids.extend(link.Shape.Solids)
+                continue
+            bodies.pop()
+            features.pop()
         entries = [_prepare(feature, k, bid) for k, feature in enumerate(feats)]
         features.extend(e for _, e, _ in entries)
         build = _build_body if mode == "body" else _build_part
@@ -1147,6 +1161,7 @@ def build_model(doc, model: dict, mode: str = "body", name: str = "PcsPart",
             result = build(doc, label, alt_entries, on_feature)
             entries = entries + alt_entries
         bodies.append(result)
+        by_id[bid] = result
         for _, entry, _ in entries:
             if entry["error"]:
                 FreeCAD.Console.PrintWarning(
@@ -1161,6 +1176,35 @@ def build_model(doc, model: dict, mode: str = "body", name: str = "PcsPart",
         for key in ("tool", "aux", "made", "section_loops"):
             entry.pop(key, None)
     return {"bodies": bodies, "features": features, "shape": Part.Compound(solids)}
+
+
+def _link_body(doc, label: str, master, bdata: dict, bid):
+    """``(App::Link to master placed by bdata["transform"], its report entry)``, or ``(None,
+    entry)`` when the link gives no solid (the copy's features are then built instead)."""
+    tr = bdata.get("transform") or {}
+    entry = {"id": None, "name": f"Link {master.Label}", "body": bid, "type": "link",
+             "object": None, "sketch": None, "ok": False, "error": None, "drawn": ["link"],
+             "solve": None, "fully_constrained": None, "warnings": [],
+             "link_of": bdata.get("copy_of"), "features": len(bdata.get("features") or [])}
+    try:
+        rot = np.asarray(tr["rotation"], dtype=float).reshape(3, 3)
+        move = np.asarray(tr["translation"], dtype=float).reshape(3)
+        m = FreeCAD.Matrix(*(list(rot[0]) + [move[0]] + list(rot[1]) + [move[1]]
+                             + list(rot[2]) + [move[2]] + [0.0, 0.0, 0.0, 1.0]))
+        link = doc.addObject("App::Link", "Link")
+        link.LinkedObject = master
+        link.Placement = FreeCAD.Placement(m).multiply(master.Placement)
+        link.Label = f"{label} (link of {master.Label})"
+        _recompute(doc)
+        if link.Shape.isNull() or not link.Shape.Solids:
+            _remove(doc, [link])
+            entry["error"] = "the link gave no solid"
+            return None, entry
+    except (KeyError, TypeError, ValueError, RuntimeError, Part.OCCError) as exc:
+        entry["error"] = f"no link: {exc}"
+        return None, entry
+    entry.update(object=link, ok=True)
+    return link, entry
 
 
 def _has_solid(result) -> bool:

@@ -1069,14 +1069,119 @@ def select_features(cands, occ, params: ComposeParams, cost: float | None = None
 # --------------------------------------------------------------------------------------------
 
 
+def _submesh(v, f, comps):
+    """The vertices a body's faces use, in order, and its faces on them (np.unique's answer,
+    no sort)."""
+    sub = f[np.concatenate(comps)]
+    mask = np.zeros(len(v), dtype=bool)
+    mask[sub.ravel()] = True
+    return v[mask], (np.cumsum(mask) - 1)[sub]
+
+
+#: Congruent bodies: their vertices moved onto each other within this share of the body's
+#: size (plus float32 rounding of the coordinates, :func:`_rigid_map`).
+CONGRUENT_TOL = 1e-6
+
+
+def _rigid_map(a, b):
+    """``(R, t)`` with ``a @ R.T + t == b`` (a rotation, no mirror) within
+    :data:`CONGRUENT_TOL`, or None: Kabsch on the vertices in their order."""
+    ca, cb = a.mean(axis=0), b.mean(axis=0)
+    u, _, vt = np.linalg.svd((a - ca).T @ (b - cb))
+    rot = vt.T @ u.T
+    if np.linalg.det(rot) < 0:
+        return None  # a mirror image is not the same part
+    move = cb - rot @ ca
+    size = float(np.linalg.norm(np.ptp(a, axis=0)))
+    tol = CONGRUENT_TOL * size + 4 * float(np.finfo(np.float32).eps) * float(
+        max(np.abs(a).max(), np.abs(b).max()))
+    if float(np.abs(a @ rot.T + move - b).max()) > tol:
+        return None
+    return rot, move
+
+
+def _congruent_bodies(v, f, groups, cache) -> dict:
+    """``{body: (earlier body, R, t)}`` for bodies whose triangles are an earlier body's,
+    moved: the same faces on the same vertices in the same order (a CAD export of one part
+    placed several times), the vertices mapped by one rotation and translation."""
+    key = ("congruent", len(groups))
+    if key in cache:
+        return cache[key]
+    out: dict = {}
+    masters: list = []  # (body, local v, local f), numbered by first use
+    for bi, comps in enumerate(groups):
+        lv, lf = _first_use(*_submesh(v, f, comps))
+        for mi, mv, mf in masters:
+            if mv.shape == lv.shape and mf.shape == lf.shape and np.array_equal(mf, lf):
+                got = _rigid_map(mv, lv)
+                if got is not None:
+                    out[bi] = (mi, *got)
+                    break
+        else:
+            masters.append((bi, lv, lf))
+    cache[key] = out
+    return out
+
+
+def _first_use(lv, lf):
+    """The vertices renumbered in the order the faces first use them (the input's numbering
+    follows the vertices' positions, which differ between moved copies)."""
+    flat = lf.ravel()
+    _, first = np.unique(flat, return_index=True)
+    order = flat[np.sort(first)]  # vertex ids by first use
+    new = np.empty(len(lv), dtype=np.int64)
+    new[order] = np.arange(len(order))
+    return lv[order], new[lf]
+
+
+def _moved_plane(plane: dict, rot, move) -> dict:
+    return {**plane, "origin": (rot @ np.asarray(plane["origin"], dtype=float) + move).tolist(),
+            "normal": (rot @ np.asarray(plane["normal"], dtype=float)).tolist(),
+            "xdir": (rot @ np.asarray(plane["xdir"], dtype=float)).tolist()}
+
+
+def _moved_feature(ft: dict, rot, move) -> dict:
+    """A FEATURE moved rigidly: its planes (sketch, loft sections, path sketch) and path; its
+    loops are in those planes and stay as they are."""
+    out = copy.deepcopy(ft)
+    out["plane"] = _moved_plane(ft["plane"], rot, move)
+    if "path" in ft:
+        out["path"] = (np.asarray(ft["path"], dtype=float) @ rot.T + move).tolist()
+    for sec in out.get("sections") or []:
+        sec["plane"] = _moved_plane(sec["plane"], rot, move)
+    if out.get("path_sketch"):
+        out["path_sketch"]["plane"] = _moved_plane(ft["path_sketch"]["plane"], rot, move)
+    return out
+
+
+def _copied_body(master: dict, bi: int, rot, move, fid: int) -> tuple[dict, int]:
+    """The out entry of body ``bi``, congruent to ``master`` (its out entry): the master's
+    features moved, ``copy_of`` its id, ``transform`` the move; and the next feature id."""
+    feats = []
+    for ft in master["features"]:
+        moved = _moved_feature(ft, rot, move)
+        moved["id"] = fid
+        moved["source"] = f"body {master['id']} moved: {ft.get('source', '')}"
+        fid += 1
+        feats.append(moved)
+    entry = {"id": bi, "features": feats, "iou": master["iou"], "copy_of": master["id"],
+             "transform": {"rotation": rot.tolist(), "translation": move.tolist()},
+             "directions": [], "candidates": 0, "design_intent": master.get("design_intent"),
+             "grid": master.get("grid")}
+    if master.get("alternative"):
+        alt = []
+        for ft in master["alternative"]["features"]:
+            moved = _moved_feature(ft, rot, move)
+            moved["id"] = fid
+            fid += 1
+            alt.append(moved)
+        entry["alternative"] = {"features": alt, "iou": master["alternative"]["iou"]}
+    return entry, fid
+
+
 class _Body:
     def __init__(self, v, f, comps, params):
-        sub = f[np.concatenate(comps)]
-        # the vertices used, in order, and the faces on them (np.unique's answer, no sort)
-        mask = np.zeros(len(v), dtype=bool)
-        mask[sub.ravel()] = True
-        self.f = (np.cumsum(mask) - 1)[sub]
-        self.v = v[mask]
+        self.v, self.f = _submesh(v, f, comps)
         v = self.v
         tri = v[self.f]
         cr = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -1160,8 +1265,14 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
     # first every body's candidate directions, then their layers and candidates (the bulk of
     # the stage) as independent jobs over the workers, then each body's selection
     plan = []
+    # a body that is another one moved (five screws of one CAD part, their triangles alike)
+    # is not composed again: it gets that one's features, moved (``copy_of``)
+    copies = _congruent_bodies(v, f, groups, cache)
     for bi, shells in enumerate(groups):
         check()
+        if bi in copies:
+            plan.append((None, None))
+            continue
         body_key = ("body", bi)
         if body_key not in cache:
             cache[body_key] = _Body(v, f, shells, params)
@@ -1175,8 +1286,19 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
             dirs = candidate_directions(body.fn, body.fa, extra, params.max_directions)
         plan.append((body, dirs))
     _direction_jobs(plan, sets, params, cache, workers, check)
+    done: dict = {}  # body -> (its out entry, inter and union volumes, residual points)
     for bi, (body, dirs) in enumerate(plan):
         check()
+        if bi in copies:
+            mi, rot, move = copies[bi]
+            m_entry, inter, union, res_pts = done[mi]
+            entry, fid = _copied_body(m_entry, bi, rot, move, fid)
+            bodies_out.append(entry)
+            total_inter += inter
+            total_union += union
+            if residual is not None:
+                residual.append(res_pts @ rot.T + move)
+            continue
         if dirs is None:
             log.info("body %d: no inside found (open shell?)", bi)
             if residual is not None:
@@ -1215,8 +1337,10 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
         feats_iou = score
         # by volume: every body has its own grid of about n_cells cells
         cv = body.grid.cell_volume
-        total_inter += cv * int(np.count_nonzero(state & body.occ))
-        total_union += cv * int(np.count_nonzero(state | body.occ))
+        inter = cv * int(np.count_nonzero(state & body.occ))
+        union = cv * int(np.count_nonzero(state | body.occ))
+        total_inter += inter
+        total_union += union
         for ft in feats:
             ft["id"] = fid
             fid += 1
@@ -1234,6 +1358,7 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
                 ft["id"] = fid
                 fid += 1
             bodies_out[-1]["alternative"] = {"features": alt_feats, "iou": float(alt[1])}
+        done[bi] = (bodies_out[-1], inter, union, body.points[state != body.occ])
     return {"version": 1, "bodies": bodies_out,
             "iou": float(total_inter / total_union) if total_union else 0.0,
             "params": params.as_dict(), "seconds": time.perf_counter() - t_start}
@@ -1285,7 +1410,7 @@ def _direction_jobs(plan, sets, params, cache: dict, workers: int, check) -> Non
     if not jobs:
         return
     # a big mesh stays in one process: the workers' own arrays would add to the peak memory
-    if sum(len(body.f) for body, _ in plan) > PARALLEL_MAX_FACES:
+    if sum(len(body.f) for body, _ in plan if body is not None) > PARALLEL_MAX_FACES:
         workers = 1
 
     def cancelled() -> bool:

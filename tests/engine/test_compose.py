@@ -288,7 +288,7 @@ def test_a_residual_direction_goes_to_the_body_its_sections_are_in():
     """Two blocks 100 apart: a residual direction found at the first is the first's only (the
     counter's screws were sliced along its disc's residual directions: 40 % of its stage)."""
     a = trimesh.creation.box((10, 10, 10))
-    b = trimesh.creation.box((10, 10, 10))
+    b = trimesh.creation.box((10, 10, 12))  # not the first moved (that would be its copy)
     b.apply_translation([100.0, 0.0, 0.0])
     both = trimesh.util.concatenate([a, b])
     v, f = compose.prepare_for_compose(both.vertices, both.faces)
@@ -572,3 +572,57 @@ def test_two_workers_give_the_same_model(monkeypatch):
     one.pop("seconds")
     two.pop("seconds")
     assert json.dumps(one, sort_keys=True) == json.dumps(two, sort_keys=True)
+
+
+def _turned(v, angle_deg, move):
+    a = np.radians(angle_deg)
+    rot = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1.0]])
+    return v @ rot.T + np.asarray(move, dtype=float), rot
+
+
+def test_a_part_placed_again_is_composed_once_and_moved():
+    """Three plates with holes, the second and third the first's triangles turned and moved
+    (as a CAD export of one part placed three times): the first is composed; the others are
+    ``copy_of`` it, their features its features moved (planes turned, lengths alike)."""
+    v0, f0 = plate_part()
+    v1, rot1 = _turned(v0, 30.0, [250.0, 0.0, 0.0])
+    v2, _ = _turned(v0, -90.0, [0.0, 300.0, 20.0])
+    v = np.vstack([v0, v1, v2])
+    f = np.vstack([f0, f0 + len(v0), f0 + 2 * len(v0)])
+    m = composed(v, f)
+    b0, b1, b2 = m["bodies"]
+    assert "copy_of" not in b0 and b1["copy_of"] == b0["id"] and b2["copy_of"] == b0["id"]
+    assert len(b1["features"]) == len(b0["features"]) >= 3
+    # each copy's move takes the composed plate's vertices onto another plate's
+    from scipy.spatial import cKDTree
+
+    parts = (v0, v1, v2)
+    pairs = []
+    for b in (b1, b2):
+        rot = np.asarray(b["transform"]["rotation"])
+        move = np.asarray(b["transform"]["translation"])
+        pairs += [(i, k) for i in range(3) for k in range(3) if i != k and cKDTree(
+            parts[k]).query(parts[i] @ rot.T + move)[0].max() < 1e-6]
+        for a, c in zip(b0["features"], b["features"]):
+            assert (a["name"], a["type"], a["role"]) == (c["name"], c["type"], c["role"])
+            assert a.get("length") == c.get("length") and a["loops"] == c["loops"]
+            np.testing.assert_allclose(c["plane"]["normal"],
+                                       rot @ np.asarray(a["plane"]["normal"]), atol=1e-12)
+            np.testing.assert_allclose(c["plane"]["origin"],
+                                       rot @ np.asarray(a["plane"]["origin"]) + move, atol=1e-9)
+    # one source plate (the composed one) onto each of the two others
+    assert len(pairs) == 2 and pairs[0][0] == pairs[1][0] and pairs[0][1] != pairs[1][1]
+    ids = [ft["id"] for b in m["bodies"] for ft in b["features"]]
+    assert len(set(ids)) == len(ids)
+    assert m["iou"] == pytest.approx(b0["iou"], abs=1e-9)  # three times the same agreement
+
+
+def test_a_mirror_image_or_another_part_is_not_a_copy():
+    v0, f0 = plate_part()
+    mirrored = v0 * np.array([-1.0, 1.0, 1.0]) + [300.0, 0.0, 0.0]
+    bigger = v0 * 1.01 + [0.0, 200.0, 0.0]
+    v = np.vstack([v0, mirrored, bigger])
+    f = np.vstack([f0, f0[:, ::-1] + len(v0), f0 + 2 * len(v0)])
+    m = composed(v, f)
+    assert len(m["bodies"]) == 3
+    assert all("copy_of" not in b for b in m["bodies"])

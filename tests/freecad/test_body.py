@@ -703,3 +703,69 @@ class TestOther(ModelCase):
         out = body.build_model(self.doc, model_of([{"type": "loft"}, "junk"]))
         self.assertEqual([f["ok"] for f in out["features"]], [False, False])
         self.assertEqual(len(out["shape"].Solids), 0)
+
+
+def _moved_features(feats, rot, move):
+    from freecad_pcs.engine.compose import _moved_feature
+
+    return [_moved_feature(ft, rot, move) for ft in feats]
+
+
+class TestPlacedAgain(ModelCase):
+    """A body the engine found to be another one moved (``copy_of``, ``transform``): an
+    App::Link to the first Body, placed; editing the first edits both."""
+
+    def model(self):
+        a = math.radians(30.0)
+        rot = np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0],
+                        [0, 0, 1.0]])
+        move = np.array([300.0, 50.0, 5.0])
+        first = plate_features()
+        second = _moved_features(first, rot, move)
+        for k, ft in enumerate(second):
+            ft["id"] = 10 + k
+        model = model_of(first, second)
+        model["bodies"][1].update(copy_of=0, transform={"rotation": rot.tolist(),
+                                                        "translation": move.tolist()})
+        return model, rot, move
+
+    def test_a_copy_is_a_link_of_the_first_body(self):
+        model, rot, move = self.model()
+        out = body.build_model(self.doc, model)
+        b0, b1 = out["bodies"]
+        self.assertEqual(b0.TypeId, "PartDesign::Body")
+        self.assertEqual(b1.TypeId, "App::Link")
+        self.assertIs(b1.LinkedObject, b0)
+        self.assertIn("link of", b1.Label)
+        links = [e for e in out["features"] if e.get("type") == "link"]
+        self.assertEqual(len(links), 1)
+        self.assertTrue(links[0]["ok"])
+        self.assertEqual(links[0]["features"], 2)
+        self.assertEqual(len(out["features"]), 3)  # the first body's two features and the link
+        self.assertVolume(b1.Shape, plate_volume())
+        self.assertEqual(len(out["shape"].Solids), 2)
+        # where the moved features would have built it: the first body's box moved
+        bb = b1.Shape.BoundBox
+        corners = np.array([[x, y, z] for x in (b0.Shape.BoundBox.XMin, b0.Shape.BoundBox.XMax)
+                            for y in (b0.Shape.BoundBox.YMin, b0.Shape.BoundBox.YMax)
+                            for z in (b0.Shape.BoundBox.ZMin, b0.Shape.BoundBox.ZMax)])
+        moved = corners @ rot.T + move
+        self.assertAlmostEqual(bb.ZMin, moved[:, 2].min(), places=6)
+        self.assertAlmostEqual(bb.ZMax, moved[:, 2].max(), places=6)
+        self.assertLess(abs(b1.Shape.CenterOfMass.x - (rot @ np.array(tuple(
+            b0.Shape.CenterOfMass)) + move)[0]), 1e-6)
+        # one edit, both parts
+        out["features"][0]["sketch"].setDatum(
+            "Width", FreeCAD.Units.Quantity(140.0, FreeCAD.Units.Length))
+        self.doc.recompute()
+        self.assertVolume(b0.Shape, plate_volume(W=140.0))
+        self.assertVolume(b1.Shape, plate_volume(W=140.0))
+
+    def test_part_mode_builds_the_copy_s_features(self):
+        model, _, _ = self.model()
+        out = body.build_model(self.doc, model, mode="part")
+        self.assertEqual(len([e for e in out["features"] if e.get("ok")]), 4)
+        self.assertFalse(any(e.get("type") == "link" for e in out["features"]))
+        self.assertEqual(len(out["shape"].Solids), 2)
+        for b in out["bodies"]:
+            self.assertVolume(b.Shape, plate_volume())
