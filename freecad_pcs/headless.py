@@ -830,7 +830,8 @@ def _report(job, result, set_objs, built, shape, agree, timings, warnings,
 
         bb = shape_box(shape)
         part = {"volume": float(shape.Volume), "area": float(shape.Area),
-                "solids": len(shape.Solids), "valid": bool(shape.isValid()),
+                "solids": len(shape.Solids),
+                "valid": True if (model_built or {}).get("valid") else bool(shape.isValid()),
                 "bbox": [bb.XMin, bb.YMin, bb.ZMin, bb.XMax, bb.YMax, bb.ZMax]}
         volume, note = reported_volume(part["volume"], (agree or {}).get("model_volume"))
         if note:

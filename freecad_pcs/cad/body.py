@@ -804,7 +804,9 @@ def _notify(on_feature, event, entry, feature):
                                           "ok": entry.get("ok")})
 
 
-def _build_body(doc, label, entries, on_feature=None):
+def _build_body(doc, label, entries, on_feature=None, checks: list | None = None):
+    """The Body of ``entries``; ``checks`` (optional) gets whether its final shape passed
+    OCC's check (:func:`_drop_invalid`)."""
     body = doc.addObject("PartDesign::Body", "Body")
     body.Label = label
     volume, tip = 0.0, None
@@ -827,18 +829,21 @@ def _build_body(doc, label, entries, on_feature=None):
         if entry["ok"]:
             tip = entry["object"]
         _notify(on_feature, "end", entry, feature)
-    _drop_invalid(doc, body, [e for _, e, _ in entries])
+    valid = _drop_invalid(doc, body, [e for _, e, _ in entries])
+    if checks is not None:
+        checks.append(valid)
     return body
 
 
-def _drop_invalid(doc, body, entries) -> None:
+def _drop_invalid(doc, body, entries) -> bool:
     """Check the Body's result once; while it is not a valid shape, remove the first built
-    feature whose shape is invalid (the Body relinks the next one) and recompute."""
+    feature whose shape is invalid (the Body relinks the next one) and recompute. True when
+    the Body's shape was found valid (or empty), False when that is not known."""
     for _ in range(len(entries)):
         tip = body.Tip
         try:
             if tip is None or tip.Shape.isNull() or tip.Shape.isValid():
-                return
+                return True
         except (RuntimeError, Part.OCCError):
             pass
         built = [e for e in entries if e.get("ok") and e.get("object") is not None]
@@ -852,11 +857,12 @@ def _drop_invalid(doc, body, entries) -> None:
                 bad = e
                 break
         if bad is None:
-            return
+            return False
         FreeCAD.Console.PrintWarning(f"PCS model: {bad['name']}: invalid shape; left out\n")
         _remove(doc, [bad["object"], bad["sketch"], *bad.get("made", [])], body)
         bad.update(object=None, sketch=None, ok=False, error="invalid shape")
         _recompute(doc)
+    return False
 
 
 def _try_body_feature(doc, body, feature, loops, entry, volume, tip):
@@ -1108,8 +1114,11 @@ def build_model(doc, model: dict, mode: str = "body", name: str = "PcsPart",
         ``{"bodies": [one object per body: the PartDesign::Body, or the last Part result
         (None when nothing of that body was built)], "features": [{"id", "name", "body",
         "object", "sketch", "ok", "error", "drawn", "solve", "fully_constrained",
-        "warnings"}], "shape": Part.Compound of the bodies' solids}``. A feature left out
-        has ``ok`` False, ``object``/``sketch`` None and its reason in ``error``.
+        "warnings"}], "shape": Part.Compound of the bodies' solids, "valid": every Body's
+        shape passed OCC's check (False in part mode: not checked)}``. A feature left out
+        has ``ok`` False, ``object``/``sketch`` None and its reason in ``error``. A body that
+        is another one moved (``copy_of``) is an ``App::Link`` to that one's Body, with one
+        entry of ``"type": "link"`` in ``features``.
 
     Raises
     ------
@@ -1121,6 +1130,7 @@ def build_model(doc, model: dict, mode: str = "body", name: str = "PcsPart",
     if not isinstance(model, dict) or not isinstance(model.get("bodies"), list):
         raise ValueError(f"model must be a dict with a list of bodies, got {type(model)}")
     bodies, features, solids = [], [], []
+    checks: list = []  # whether each Body's shape passed OCC's check
     n_bodies = len(model["bodies"])
     by_id = {}  # body id -> its built result
     for bi, bdata in enumerate(model["bodies"]):
@@ -1142,7 +1152,12 @@ def build_model(doc, model: dict, mode: str = "body", name: str = "PcsPart",
             features.pop()
         entries = [_prepare(feature, k, bid) for k, feature in enumerate(feats)]
         features.extend(e for _, e, _ in entries)
-        build = _build_body if mode == "body" else _build_part
+        if mode == "body":
+            def build(d, lab, ent, on):
+                return _build_body(d, lab, ent, on, checks)
+        else:
+            build = _build_part
+            checks.append(False)
         result = build(doc, label, entries, on_feature)
         alt = (bdata.get("alternative") or {}).get("features") if isinstance(bdata, dict) \
             else None
@@ -1175,7 +1190,11 @@ def build_model(doc, model: dict, mode: str = "body", name: str = "PcsPart",
     for entry in features:
         for key in ("tool", "aux", "made", "section_loops"):
             entry.pop(key, None)
-    return {"bodies": bodies, "features": features, "shape": Part.Compound(solids)}
+    # a Link is its Body's shape moved; a Body's shape was checked at its end: the part is
+    # valid when every one was (the report then need not check the compound again, 1.1 s on
+    # the rocker arm)
+    return {"bodies": bodies, "features": features, "shape": Part.Compound(solids),
+            "valid": bool(checks) and all(checks)}
 
 
 def _link_body(doc, label: str, master, bdata: dict, bid):
