@@ -1221,7 +1221,9 @@ def _fit_helix_path(C: np.ndarray, N: np.ndarray, tol: float, circle: dict) -> d
     else:
         d_alt = d0
     best = None
-    for start in (d0, d_alt):
+    # the circle's axis as a second start, unless it is the first (then the same fit twice)
+    starts = [d0] if abs(float(np.dot(d_alt, d0))) > 1.0 - 1e-12 else [d0, d_alt]
+    for start in starts:
         e1 = pf.default_xdir(start)
         e2 = np.cross(start, e1)
 
