@@ -17,6 +17,14 @@ class PcsWorkbench(FreeCADGui.Workbench):
 
         root = os.path.dirname(os.path.dirname(os.path.abspath(freecad_pcs.__file__)))
         self.__class__.Icon = os.path.join(root, "resources", "icons", "PCS_Workbench.svg")
+        try:
+            # a file written by `freecad-pcs reconstruct` opens with its part shown and its
+            # PCS objects adopted, whether or not the workbench was activated first
+            from freecad_pcs.gui import viewproviders
+
+            viewproviders.install_restore_observer()
+        except Exception:  # noqa: BLE001 - never break FreeCAD's start-up
+            pass
 
     def Initialize(self):
         from freecad_pcs.gui import commands

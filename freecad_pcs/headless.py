@@ -617,6 +617,7 @@ def reconstruct(job: dict, extras: dict | None = None) -> dict:
             shape = None
             warnings.append("no feature could be built; the document holds the analysis and "
                             "its sets only")
+        _show_on_open(analysis, model_built, built)
 
         t = time.perf_counter()
         doc.saveAs(job["out"])
@@ -656,6 +657,36 @@ def reconstruct(job: dict, extras: dict | None = None) -> dict:
             json.dump(rep, fh, indent=1, default=_json_default)
             fh.write("\n")
     return rep
+
+
+def _show_on_open(analysis, model_built, built) -> None:
+    """Name on the analysis what the GUI shows when it opens this file (``PcsShowOnOpen``).
+
+    A file saved here has no view data (no ``GuiDocument.xml``), and FreeCAD's GUI opens every
+    object of such a file hidden; the workbench's restore observer shows the part instead of
+    the sets (:func:`freecad_pcs.gui.viewproviders.show_on_open`).
+    """
+    names = []
+    if model_built is not None:
+        for obj in model_built["bodies"]:
+            if obj is not None:
+                names.append(obj.Name)
+                tip = getattr(obj, "Tip", None)
+                if tip is not None:
+                    names.append(tip.Name)
+    elif built:
+        fused = built.get("fused")
+        if fused is not None:
+            names.append(fused.Name)
+        else:
+            names += [e["feature"].Name for k, e in built.items()
+                      if k != "fused" and e.get("feature") is not None]
+    if "PcsShowOnOpen" not in analysis.PropertiesList:
+        analysis.addProperty("App::PropertyStringList", "PcsShowOnOpen", "PCS",
+                             "Objects the GUI shows when it opens a file saved without it "
+                             "(the built part)")
+        analysis.setEditorMode("PcsShowOnOpen", 2)  # hidden: bookkeeping, not a parameter
+    analysis.PcsShowOnOpen = names
 
 
 def _build_model_guarded(doc, model: dict, mode: str, job: dict, warnings: list) -> dict:

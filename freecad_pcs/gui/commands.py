@@ -436,6 +436,7 @@ try:
     _viewproviders.install_restore_observer()
     _make.add_view_hook(_viewproviders.attach)  # every PCS object made, by command or script
     for _doc in FreeCAD.listDocuments().values():  # files opened before the workbench loaded
-        _viewproviders.attach_all(_doc)
+        if _viewproviders.attach_all(_doc):
+            _viewproviders.show_on_open(_doc)
 except Exception as _exc:  # noqa: BLE001 - never break the workbench's start-up
     FreeCAD.Console.PrintWarning(f"freecad-pcs: no restore observer: {_exc}\n")

@@ -269,8 +269,30 @@ class _RestoreObserver:
     @staticmethod
     def _adopt(name):
         doc = FreeCAD.listDocuments().get(name)
-        if doc is not None:
-            attach_all(doc)
+        if doc is not None and attach_all(doc):
+            show_on_open(doc)
+
+
+def show_on_open(doc) -> int:
+    """In a file saved without the GUI (whose PCS objects were just adopted): show what its
+    analyses name in ``PcsShowOnOpen`` (the built part) and hide their sets. FreeCAD's GUI
+    opens every object of such a file hidden (it has no view data), so the user would see only
+    the sets' sections. Returns how many objects were shown."""
+    shown = 0
+    for obj in doc.Objects:
+        names = getattr(obj, "PcsShowOnOpen", None) if _proxy_type(obj) == "PcsAnalysis" \
+            else None
+        if not names:
+            continue
+        for other in doc.Objects:
+            if _proxy_type(other) == "PcsSet" and other.ViewObject is not None:
+                other.ViewObject.Visibility = False
+        for nm in names:
+            o = doc.getObject(nm)
+            if o is not None and getattr(o, "ViewObject", None) is not None:
+                o.ViewObject.Visibility = True
+                shown += 1
+    return shown
 
 
 _OBSERVER: list = []

@@ -804,3 +804,47 @@ class TestViewProvidersSaveReopen(GuiDocumentTestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+class TestHeadlessFileOpens(GuiDocumentTestCase):
+    def test_a_reconstructed_file_opens_with_its_part_shown(self):
+        """`freecad-pcs reconstruct` saves without the GUI: no view data, and FreeCAD's GUI
+        opens every object of such a file hidden. The workbench adopts its PCS objects and
+        shows the built part (``PcsShowOnOpen``), its sets hidden."""
+        import subprocess
+        import sys
+
+        from freecad_pcs.engine.samples import make_sample
+        from freecad_pcs.gui import viewproviders
+
+        repo = os.environ.get("PCS_REPO") or os.path.dirname(os.path.dirname(
+            os.path.dirname(os.path.abspath(__file__))))
+        py = os.path.join(repo, ".venv", "bin", "python")
+        folder = tempfile.mkdtemp(prefix="pcs-gui-headless-")
+        try:
+            stl = os.path.join(folder, "tee.stl")
+            make_sample("tee").mesh.export(stl)
+            out = os.path.join(folder, "tee.FCStd")
+            done = subprocess.run([py if os.path.exists(py) else "python3", "-m", "freecad_pcs",
+                                   "reconstruct", stl, "--out", out, "--seeds", "200"],
+                                  cwd=repo, capture_output=True, text=True, timeout=600)
+            self.assertEqual(done.returncode, 0, done.stderr[-2000:])
+            FreeCAD.closeDocument(self.doc.Name)
+            process_events()
+            self.doc = FreeCAD.openDocument(out)
+            body = [o for o in self.doc.Objects if o.TypeId == "PartDesign::Body"]
+            sets = [o for o in self.doc.Objects if getattr(getattr(o, "Proxy", None), "Type",
+                                                           None) == "PcsSet"]
+            self.assertTrue(body and sets)
+            wait_for(lambda: body[0].ViewObject.Visibility, timeout=10)
+            self.assertTrue(all(b.ViewObject.Visibility for b in body))
+            self.assertTrue(all(b.Tip.ViewObject.Visibility for b in body))
+            self.assertFalse(any(s.ViewObject.Visibility for s in sets))
+            self.assertTrue(all(viewproviders.has_view_provider(s) for s in sets))
+            FreeCADGui.ActiveDocument.ActiveView.viewIsometric()
+            FreeCADGui.SendMsgToActiveView("ViewFit")
+            process_events()
+            FreeCADGui.ActiveDocument.ActiveView.saveImage(
+                os.path.join(screenshot_dir(), "headless_file_opened.png"), 800, 600, "White")
+        finally:
+            shutil.rmtree(folder, ignore_errors=True)
