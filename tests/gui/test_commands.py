@@ -812,7 +812,6 @@ class TestHeadlessFileOpens(GuiDocumentTestCase):
         opens every object of such a file hidden. The workbench adopts its PCS objects and
         shows the built part (``PcsShowOnOpen``), its sets hidden."""
         import subprocess
-        import sys
 
         from freecad_pcs.engine.samples import make_sample
         from freecad_pcs.gui import viewproviders
