@@ -359,11 +359,11 @@ def _helix_sense(obj, feature: dict, loops: list[dict]) -> tuple[bool, bool | No
     along ``+v`` with the FEATURE's hand (the module's convention, mirrored for
     ``left_handed``); at ``-phi`` when it grows along ``+v`` with the other hand; at ``-phi``
     and ``v - pitch * phi / 2 pi``, or ``+phi`` and ``v - ...``, when it grows the wrong way.
-    ``advances``: a probe along ``+v`` is inside, or none along ``-v`` is; ``handed`` (only
-    when it advances, else None): the feature's hand is inside and the other not, None when
-    both or neither are. None when no probe is inside (or there is no shape, no inner point):
-    then nothing is flipped. Four point probes (about 25 ms each on a thread) where the
-    centre of mass took 0.4 s.
+    ``advances``: a probe along ``+v`` is inside and none along ``-v`` (False: the other way
+    round); ``handed`` (only when it advances, else None): the feature's hand is inside and
+    the other not, None when both are. None when probes on both sides, or none, are inside
+    (or there is no shape, no inner point): then nothing is flipped. Four point probes
+    (about 25 ms each on a thread) where the centre of mass took 0.4 s.
     """
     try:
         shape = obj.AddSubShape.copy()
@@ -387,10 +387,11 @@ def _helix_sense(obj, feature: dict, loops: list[dict]) -> tuple[bool, bool | No
                                        tol, False))
 
         right, mirrored = inside(sign * phi, dv), inside(-sign * phi, dv)
-        if not (right or mirrored):
-            if inside(-sign * phi, -dv) or inside(sign * phi, -dv):
-                return False, None
-            return None
+        down = inside(-sign * phi, -dv) or inside(sign * phi, -dv)
+        if (right or mirrored) == down:
+            return None  # inside on both sides or on neither: the probe tells nothing
+        if down:
+            return False, None
     except (RuntimeError, Part.OCCError, ValueError):
         return None
     return True, (None if right == mirrored else right)
@@ -1137,19 +1138,21 @@ def build_model(doc, model: dict, mode: str = "body", name: str = "PcsPart",
         bid = bdata.get("id", bi) if isinstance(bdata, dict) else bi
         label = name if n_bodies == 1 else f"{name} {bid}"
         feats = (bdata.get("features") if isinstance(bdata, dict) else None) or []
-        master = by_id.get(bdata.get("copy_of")) if isinstance(bdata, dict) else None
-        if mode == "body" and master is not None and _has_solid(master):
+        master, master_kinds = by_id.get(bdata.get("copy_of"), (None, None)) \
+            if isinstance(bdata, dict) else (None, None)
+        if mode == "body" and master is not None and _has_solid(master) and \
+                _kinds(feats) == master_kinds:
+            # (only when the copy has the first one's features: a feature left out of one of
+            # them, by the user or after a crash, makes the copy its own Body)
             # the same part again, moved (a screw of five): a Link to the first one's Body,
             # as a designer places one part several times; editing that Body edits all
             link, entry = _link_body(doc, label, master, bdata, bid)
-            features.append(entry)
-            bodies.append(link)
-            by_id[bid] = link
             if link is not None:
+                features.append(entry)
+                bodies.append(link)
+                by_id[bid] = (link, _kinds(feats))
                 solids.extend(link.Shape.Solids)
                 continue
-            bodies.pop()
-            features.pop()
         entries = [_prepare(feature, k, bid) for k, feature in enumerate(feats)]
         features.extend(e for _, e, _ in entries)
         if mode == "body":
@@ -1176,7 +1179,7 @@ def build_model(doc, model: dict, mode: str = "body", name: str = "PcsPart",
             result = build(doc, label, alt_entries, on_feature)
             entries = entries + alt_entries
         bodies.append(result)
-        by_id[bid] = result
+        by_id[bid] = (result, _kinds(feats))
         for _, entry, _ in entries:
             if entry["error"]:
                 FreeCAD.Console.PrintWarning(
@@ -1197,6 +1200,12 @@ def build_model(doc, model: dict, mode: str = "body", name: str = "PcsPart",
             "valid": bool(checks) and all(checks)}
 
 
+def _kinds(feats) -> list:
+    """What a body's features are, in order (a copy is linked only when its list is the
+    first one's)."""
+    return [(f.get("name"), f.get("type"), f.get("role")) for f in feats if isinstance(f, dict)]
+
+
 def _link_body(doc, label: str, master, bdata: dict, bid):
     """``(App::Link to master placed by bdata["transform"], its report entry)``, or ``(None,
     entry)`` when the link gives no solid (the copy's features are then built instead)."""
@@ -1205,6 +1214,7 @@ def _link_body(doc, label: str, master, bdata: dict, bid):
              "object": None, "sketch": None, "ok": False, "error": None, "drawn": ["link"],
              "solve": None, "fully_constrained": None, "warnings": [],
              "link_of": bdata.get("copy_of"), "features": len(bdata.get("features") or [])}
+    link = None
     try:
         rot = np.asarray(tr["rotation"], dtype=float).reshape(3, 3)
         move = np.asarray(tr["translation"], dtype=float).reshape(3)
@@ -1221,6 +1231,8 @@ def _link_body(doc, label: str, master, bdata: dict, bid):
             return None, entry
     except (KeyError, TypeError, ValueError, RuntimeError, Part.OCCError) as exc:
         entry["error"] = f"no link: {exc}"
+        if link is not None:
+            _remove(doc, [link])  # nothing half-made stays
         return None, entry
     entry.update(object=link, ok=True)
     return link, entry

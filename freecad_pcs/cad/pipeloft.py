@@ -252,9 +252,10 @@ def _draw_segmented(sk, q: np.ndarray, prim: dict | None = None) -> bool:
     from freecad_pcs.engine.segment import segment_path
 
     size = float(np.linalg.norm(np.ptp(q, axis=0)))
+    given = prim is not None  # the engine's fitted chain: one arc is a path too
     if prim is None:
         prim = segment_path(q, PATH_TOLERANCE * size)
-    if prim is None or len(prim["segments"]) < 2:
+    if prim is None or len(prim["segments"]) < (1 if given else 2):
         return False
     n_geo = len(sk.Geometry)
     try:

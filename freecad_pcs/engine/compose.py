@@ -42,6 +42,7 @@ import copy
 import logging
 import time
 from dataclasses import asdict, dataclass, replace
+from functools import partial
 
 import numpy as np
 from scipy import sparse
@@ -1166,8 +1167,11 @@ def _copied_body(master: dict, bi: int, rot, move, fid: int) -> tuple[dict, int]
         feats.append(moved)
     entry = {"id": bi, "features": feats, "iou": master["iou"], "copy_of": master["id"],
              "transform": {"rotation": rot.tolist(), "translation": move.tolist()},
-             "directions": [], "candidates": 0, "design_intent": master.get("design_intent"),
-             "grid": master.get("grid")}
+             "directions": [], "candidates": 0,
+             "design_intent": copy.deepcopy(master.get("design_intent")),
+             "grid": copy.deepcopy(master.get("grid"))}
+    if master.get("note"):
+        entry["note"] = master["note"]
     if master.get("alternative"):
         alt = []
         for ft in master["alternative"]["features"]:
@@ -1305,6 +1309,7 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
                 residual.append(np.zeros((0, 3)))
             bodies_out.append({"id": bi, "features": [], "iou": 0.0,
                                "note": "no enclosed volume found"})
+            done[bi] = (bodies_out[-1], 0, 0, np.zeros((0, 3)))
             continue
         cands = []
         dir_objs = []
@@ -1368,18 +1373,14 @@ def _direction_key(bi: int, dd: dict) -> tuple:
     return ("direction", bi, tuple(np.asarray(dd["d"], dtype=float).round(12)))
 
 
-#: What the compose workers read (set before they are forked, cleared after).
-_JOBS: dict = {}
-
-
-def _direction_job(i: int):
+def _direction_job(jobs, plan, sets, params, i: int):
     """Job ``i`` of :func:`_direction_jobs`: one direction's ``(_Direction, candidates)``, or a
-    body's set candidates."""
-    what, bi, dd = _JOBS["jobs"][i]
-    body = _JOBS["plan"][bi][0]
-    params = _JOBS["params"]
+    body's set candidates. (Bound to its arguments by ``functools.partial``: the forked
+    workers inherit them, nothing module-wide that another run could change.)"""
+    what, bi, dd = jobs[i]
+    body = plan[bi][0]
     if what == "sets":
-        return _set_candidates(body, _JOBS["sets"]) if params.set_features else []
+        return _set_candidates(body, sets) if params.set_features else []
     D = _Direction(0, dd["d"], body, params, dd["source"])
     D.build_layers()
     own = D.candidates()
@@ -1420,11 +1421,8 @@ def _direction_jobs(plan, sets, params, cache: dict, workers: int, check) -> Non
             return True
         return False
 
-    _JOBS.update(jobs=jobs, plan=plan, sets=sets, params=params)
-    try:
-        out = fork_map(_direction_job, len(jobs), workers, cancel=cancelled)
-    finally:
-        _JOBS.clear()
+    out = fork_map(partial(_direction_job, jobs, plan, sets, params), len(jobs), workers,
+                   cancel=cancelled)
     for key, (what, bi, _), res in zip(keys, jobs, out):
         if what == "direction":
             res[0].body = plan[bi][0]
@@ -1598,9 +1596,10 @@ def _set_feature(c, it, k, body, free_tol, memo) -> dict:
     return feat
 
 
-def _fit_pipe_path(feat: dict, body, fit: dict | None = None) -> None:
+def _fit_pipe_path(feat: dict, body, fit: dict | bool | None = None) -> None:
     """A planar pipe path as lines and arcs fitted to the mesh (:func:`pathfit.refine_path`;
-    ``fit``: the one the candidate's tube was made along, :func:`setcands._fitted`), in
+    ``fit``: the one the candidate's tube was made along, :func:`setcands._fitted`; False:
+    that one was tried and agreed less, so the path stays; None: fitted here), in
     place: ``feat["path_sketch"]`` (the chain and its plane, for the path's sketch), the
     path along that chain, the profile's origin on its start, and a circular profile's
     radius the tube's fitted one (when within 2 % of it). Left as it is when the path is 3D,
@@ -1614,8 +1613,13 @@ def _fit_pipe_path(feat: dict, body, fit: dict | None = None) -> None:
     pts = np.asarray(loop["points2d"], dtype=float)
     r0 = float(prim["radius"]) if prim.get("type") == "circle" else \
         0.5 * float(np.ptp(pts, axis=0).max())
+    if fit is False:
+        return  # the candidate's tube along the fitted path agreed less: the centroids' path
     if fit is None:
-        fit = refine_path(feat["path"], r0, body.v, body.fn, body.fc, body.fa)
+        try:
+            fit = refine_path(feat["path"], r0, body.v, body.fn, body.fc, body.fa)
+        except (ValueError, np.linalg.LinAlgError, FloatingPointError):
+            fit = None
     if fit is None:
         return
     feat["path"] = copy.deepcopy(fit["path"])
@@ -1690,7 +1694,7 @@ def _prefill_loops(seq, cands, dirs, body, params, memo: dict, workers: int) -> 
     independent, and their segmentation was a third of the rocker arm's compose stage. The
     same calls as :func:`_designer_form` makes (a loop it asks for that is not here is
     computed there)."""
-    if workers <= 1:
+    if workers <= 1 or len(body.f) > PARALLEL_MAX_FACES:
         return
     free_tol = params.free_simplify * float(np.min(body.grid.step))
     tasks = {}
@@ -1712,17 +1716,13 @@ def _prefill_loops(seq, cands, dirs, body, params, memo: dict, workers: int) -> 
     todo = [(k, t) for k, t in tasks.items() if k not in memo]
     if len(todo) < 2:
         return
-    _JOBS.update(loops=[t for _, t in todo])
-    try:
-        out = fork_map(_loop_job, len(todo), workers)
-    finally:
-        _JOBS.clear()
+    out = fork_map(partial(_loop_job, [t for _, t in todo]), len(todo), workers)
     for (key, _), loop in zip(todo, out):
         memo[key] = loop
 
 
-def _loop_job(i: int) -> dict:
-    return _designer_loop(*_JOBS["loops"][i])
+def _loop_job(loops, i: int) -> dict:
+    return _designer_loop(*loops[i])
 
 
 def _flip_v(loops: list[dict]) -> list[dict]:

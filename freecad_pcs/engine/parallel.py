@@ -7,15 +7,19 @@ module globals ``fn`` reads), so only the job numbers go out and only the result
 leave a core idle behind a static split. The results come back in job order, the same as
 ``[fn(i) for i in range(n)]``: a job must depend on its number and the inherited state only.
 
-Used by the compose stage for its (body, direction) jobs; the sections stage splits its seeds
-statically (:func:`freecad_pcs.engine.sections._sections_forked`), since there every job costs
-the same. Without ``fork`` (or with one worker, or one job) the jobs run here, in order.
+Used by the compose stage for its jobs (each body's directions and set candidates, the
+selected features' loops); the sections stage splits its seeds statically
+(:func:`freecad_pcs.engine.sections._sections_forked`), since there every job costs the same.
+Without ``fork`` (or with one worker, or one job) the jobs run here, in order. ``fn`` may be a
+closure or a ``functools.partial``: the workers inherit it, nothing is pickled but job numbers
+and results.
 """
 
 from __future__ import annotations
 
 import logging
 import multiprocessing
+import traceback
 import warnings
 from multiprocessing.connection import wait
 
@@ -29,8 +33,16 @@ def can_fork() -> bool:
     return "fork" in multiprocessing.get_all_start_methods()
 
 
-def _worker(conn, fn) -> None:
-    """In a forked child: run the jobs the parent sends until it sends None."""
+def _worker(conn, fn, inherited) -> None:
+    """In a forked child: run the jobs the parent sends until it sends None.
+
+    ``inherited``: the parent's ends of the pipes, which the fork copied; closed first, so
+    that the parent's death (an OOM kill) reaches ``recv`` as EOF and the child ends too."""
+    for other in inherited:
+        try:
+            other.close()
+        except OSError:
+            pass
     try:
         while True:
             i = conn.recv()
@@ -38,8 +50,8 @@ def _worker(conn, fn) -> None:
                 return
             try:
                 conn.send(("ok", i, fn(i)))
-            except BaseException as exc:  # noqa: BLE001 - reported to the parent, which raises
-                conn.send(("error", i, f"{type(exc).__name__}: {exc}"))
+            except BaseException:  # noqa: BLE001 - reported to the parent, which raises
+                conn.send(("error", i, traceback.format_exc(limit=8)))
                 return
     except (EOFError, OSError):
         return  # the parent went away
@@ -52,21 +64,16 @@ def fork_map(fn, n: int, workers: int, cancel=None, progress=None) -> list:
 
     ``cancel()`` (optional) is checked while waiting: when it returns True the workers are
     ended and :class:`~freecad_pcs.engine.types.Cancelled` is raised. ``progress(done, n)``
-    (optional) after each job. A job that raises, or a worker that dies, raises
-    RuntimeError here (naming the job); the other workers are ended.
+    (optional) after each job. A job that raises in a worker raises RuntimeError here (naming
+    the job, with the worker's traceback; run here, its own exception); the other workers are
+    ended. A worker that dies (killed: out of memory) is not an error of the jobs: the workers
+    are ended and the jobs not done yet run here, one after the other.
     """
     from freecad_pcs.engine.types import Cancelled
 
     workers = int(max(1, min(workers, n)))
     if workers == 1 or not can_fork():
-        out = []
-        for i in range(n):
-            if cancel is not None and cancel():
-                raise Cancelled("cancelled")
-            out.append(fn(i))
-            if progress is not None:
-                progress(i + 1, n)
-        return out
+        return _here(fn, range(n), {}, n, cancel, progress)
     ctx = multiprocessing.get_context("fork")
     procs, conns = [], []
     results: dict = {}
@@ -77,7 +84,8 @@ def fork_map(fn, n: int, workers: int, cancel=None, progress=None) -> list:
             warnings.simplefilter("ignore", DeprecationWarning)
             for _ in range(workers):
                 parent, child = ctx.Pipe(duplex=True)
-                proc = ctx.Process(target=_worker, args=(child, fn), daemon=True)
+                proc = ctx.Process(target=_worker, args=(child, fn, conns + [parent]),
+                                   daemon=True)
                 proc.start()
                 child.close()
                 procs.append(proc)
@@ -90,22 +98,23 @@ def fork_map(fn, n: int, workers: int, cancel=None, progress=None) -> list:
             nxt += 1
             if nxt >= n:
                 break
-        while busy:
+        died = None
+        while busy and died is None:
             if cancel is not None and cancel():
                 raise Cancelled("cancelled")
             ready = wait(list(busy), timeout=POLL)
             if not ready:
                 for conn, (proc, job) in busy.items():
                     if not proc.is_alive() and not conn.poll(0):
-                        raise RuntimeError(f"a worker died on job {job} (exit {proc.exitcode})")
+                        died = (job, proc.exitcode)
                 continue
             for conn in ready:
                 proc, job = busy.pop(conn)
                 try:
                     status, i, payload = conn.recv()
                 except EOFError:
-                    raise RuntimeError(f"a worker died on job {job} (exit {proc.exitcode})") \
-                        from None
+                    died = (job, proc.exitcode)
+                    break
                 if status != "ok":
                     raise RuntimeError(f"job {i} failed in a worker: {payload}")
                 results[i] = payload
@@ -127,4 +136,21 @@ def fork_map(fn, n: int, workers: int, cancel=None, progress=None) -> list:
             if proc.is_alive():
                 proc.terminate()
                 proc.join(1.0)
+    if died is not None:
+        log.warning("a worker died on job %d (exit %s); the remaining jobs run here",
+                    died[0], died[1])
+        _here(fn, [i for i in range(n) if i not in results], results, n, cancel, progress)
+    return [results[i] for i in range(n)]
+
+
+def _here(fn, jobs, results: dict, n: int, cancel, progress) -> list:
+    """Run ``jobs`` in this process into ``results``; return every result in job order."""
+    from freecad_pcs.engine.types import Cancelled
+
+    for i in jobs:
+        if cancel is not None and cancel():
+            raise Cancelled("cancelled")
+        results[i] = fn(i)
+        if progress is not None:
+            progress(len(results), n)
     return [results[i] for i in range(n)]

@@ -122,7 +122,7 @@ class Tube:
         a = np.einsum("ij,ij->i", rel, self.T[s])
         # where the path bends, the station planes fan out: a point on the outer side, a
         # profile's reach from the centre line, lies up to (1 + reach * curvature) half-steps
-        # from its nearest plane (a bent rod, r / R = 0.2, missed 2.4 % of its grid there)
+        # from its nearest plane (a quarter bend, r / R = 0.2, missed 4.9 % of its volume)
         near = np.abs(a) <= self.half[s] * self._widening()[s] * (1 + 1e-9)
         # flat caps at the first and last stations (not half a step beyond them)
         tiny = 1e-9 * float(self.half.max())
@@ -655,13 +655,17 @@ def _fitted(p: dict, tube, cell: float, points, occ, slicer):
     """``(tube, fit)``: the sweep's tube along its path fitted to the mesh as lines and arcs
     (:func:`pathfit.refine_path`; its ends on the caps, where the mesh has them, else grown
     as before), when that agrees with the grid at least as well (to :data:`FIT_LOSS`); else
-    the tube as it was and None. So the selection weighs the Pipe the builder will make
+    the tube as it was and None (no fit) or False (a fit that agreed less). So the
+    selection weighs the Pipe the builder will make
     (a bent rod's tube along its centroids missed slivers that Pads then filled)."""
     from freecad_pcs.engine.pathfit import refine_path
 
     r0 = 0.5 * float(np.ptp(np.asarray(tube.polys[0]), axis=0).max())
     fn, fc, fa = _face_data(slicer)
-    fit = refine_path(tube.centres, r0, slicer.v, fn, fc, fa)
+    try:
+        fit = refine_path(tube.centres, r0, slicer.v, fn, fc, fa)
+    except (ValueError, np.linalg.LinAlgError, FloatingPointError):
+        fit = None
     if fit is None:
         return tube, None
     p2 = dict(p, path=fit["path"])
@@ -670,7 +674,7 @@ def _fitted(p: dict, tube, cell: float, points, occ, slicer):
     else:
         new = _grow(lambda e: sweep_tube(p2, cell, e), points, occ, cell)
     if new is None or _iou(new, points, occ) < _iou(tube, points, occ) - FIT_LOSS:
-        return tube, None
+        return tube, False
     return new, fit
 
 
@@ -705,7 +709,7 @@ def _solid(kind, p, cell, points=None, occ=None, slicer=None):
         n_pts = max(2, int(round(cum[-1] / gap)) + 1)
         keep = np.unique(np.searchsorted(cum, np.linspace(0.0, cum[-1], n_pts)).clip(
             0, len(cum) - 1))
-        path = fit["path"] if fit is not None else tube.centres[keep].tolist()
+        path = fit["path"] if fit else tube.centres[keep].tolist()
         return tube, {"type": "pipe", "plane": _plane_dict(tube.centres[0], tube.T[0],
                                                            tube.X[0]),
                       "loop2d": tube.polys[0], "path": path, "fit": fit}

@@ -108,17 +108,20 @@ def build_model(doc, analysis, mode: str = "body", exclude=()):
     except Exception as exc:  # noqa: BLE001 - the transaction was aborted; one line
         common.report_error(BUILD_UNDO, exc)
         return None, common.one_line(exc)
-    ok = [e for e in out["features"] if e.get("ok")]
+    ok = [e for e in out["features"] if e.get("ok") and e.get("type") != "link"]
+    links = [e for e in out["features"] if e.get("ok") and e.get("type") == "link"]
     failed = [e for e in out["features"] if not e.get("ok")]
     what = "PartDesign Body" if mode == "body" else "Part features"
     bodies = [b for b in out["bodies"] if b is not None]
     shape = out["shape"]
     left = f", {len(exclude)} left out by you" if exclude else ""
+    linked = (f" ({len(links)} of them Links to a Body, the same part placed again)"
+              if links else "")
     not_built = (f", not built: {', '.join(e['name'] for e in failed)}" if failed else "")
     common.report_message(
         BUILD_UNDO, f"{analysis.Label}: composed model as {what}: {len(ok)} features in "
-                    f"{len(bodies)} bodies{left}{not_built}; volume {shape.Volume:.6g} in "
-                    f"{time.perf_counter() - began:.1f} s")
+                    f"{len(bodies)} bodies{linked}{left}{not_built}; volume "
+                    f"{shape.Volume:.6g} in {time.perf_counter() - began:.1f} s")
     common.fit_view(doc)
     return out, None
 

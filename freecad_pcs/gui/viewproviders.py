@@ -280,9 +280,14 @@ def show_on_open(doc) -> int:
     the sets' sections. Returns how many objects were shown."""
     shown = 0
     for obj in doc.Objects:
-        names = getattr(obj, "PcsShowOnOpen", None) if _proxy_type(obj) == "PcsAnalysis" \
-            else None
+        if _proxy_type(obj) != "PcsAnalysis" or "PcsShowOnOpen" not in obj.PropertiesList:
+            continue
+        names = list(obj.PcsShowOnOpen)
         if not names:
+            # nothing was built: the sets are what there is to see
+            for other in doc.Objects:
+                if _proxy_type(other) == "PcsSet" and other.ViewObject is not None:
+                    other.ViewObject.Visibility = True
             continue
         for other in doc.Objects:
             if _proxy_type(other) == "PcsSet" and other.ViewObject is not None:

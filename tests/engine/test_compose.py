@@ -560,7 +560,7 @@ def test_two_workers_give_the_same_model(monkeypatch):
     real = compose.fork_map
 
     def counting(fn, n, workers, **kw):
-        calls.append((fn.__name__, n, workers))
+        calls.append((getattr(fn, "func", fn).__name__, n, workers))
         return real(fn, n, workers, **kw)
 
     monkeypatch.setattr(compose, "fork_map", counting)
@@ -626,3 +626,30 @@ def test_a_mirror_image_or_another_part_is_not_a_copy():
     m = composed(v, f)
     assert len(m["bodies"]) == 3
     assert all("copy_of" not in b for b in m["bodies"])
+
+
+def test_a_copy_of_a_body_without_inside_is_one_too():
+    """An open shell (half a tube's wall: no inside) placed twice, and a box: the copy of the
+    shell is a copy without features too (its master had no entry to copy: KeyError)."""
+    w = trimesh.creation.cylinder(20.0, 60.0, sections=64)
+    keep = (np.abs(w.face_normals[:, 2]) < 0.5) & (w.triangles_center[:, 0] > 0)
+    w = trimesh.Trimesh(w.vertices, w.faces[keep], process=False)
+    w.remove_unreferenced_vertices()
+    box = trimesh.creation.box((10, 10, 10))
+    wv, wf = np.asarray(w.vertices), np.asarray(w.faces)
+    bv, bf = np.asarray(box.vertices), np.asarray(box.faces)
+    v = np.vstack([bv, wv - [200.0, 0.0, 0.0], wv + [200.0, 0.0, 0.0]])
+    f = np.vstack([bf, wf + len(bv), wf + len(bv) + len(wv)])
+    m = compose.compose(v, f)  # already one winding per shell: no clean-up reorders them
+    assert len(m["bodies"]) == 3
+    empty = [b for b in m["bodies"] if not b["features"]]
+    assert len(empty) == 2 and sum(b.get("copy_of") is not None for b in empty) == 1
+    assert all(b.get("note") == "no enclosed volume found" for b in empty)
+    assert any(b["features"] for b in m["bodies"])  # the box
+
+
+def test_rigid_map_refuses_a_mirror_image():
+    v0, _ = plate_part()
+    assert compose._rigid_map(v0, v0 @ np.diag([1.0, -1.0, 1.0]).T + 5.0) is None
+    got = compose._rigid_map(v0, v0 + [5.0, 0.0, 0.0])
+    assert got is not None and np.allclose(got[0], np.eye(3)) and np.allclose(got[1], [5, 0, 0])

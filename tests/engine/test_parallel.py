@@ -46,22 +46,79 @@ def _fails(i):
 
 
 def test_a_failing_job_raises_with_its_number():
-    with pytest.raises(RuntimeError, match="job 3 failed.*ValueError: bad job"):
+    with pytest.raises(RuntimeError, match="(?s)job 3 failed.*ValueError: bad job"):
         parallel.fork_map(_fails, 8, 2)
     assert not multiprocessing.active_children()
 
 
+PARENT = os.getpid()
+
+
 def _dies(i):
-    if i == 2:
-        os._exit(7)
+    if i == 2 and os.getpid() != PARENT:
+        os._exit(7)  # a worker killed (out of memory), not the job's own error
     time.sleep(0.01)
-    return i
+    return i * i
 
 
-def test_a_dead_worker_raises_instead_of_hanging():
-    with pytest.raises(RuntimeError, match="died on job 2"):
-        parallel.fork_map(_dies, 6, 2)
+def test_a_dead_worker_s_jobs_run_here():
+    out = parallel.fork_map(_dies, 6, 2)
+    assert out == [i * i for i in range(6)]
     assert not multiprocessing.active_children()
+
+
+def test_workers_end_when_the_parent_is_killed():
+    """The children close their copies of the parent's pipe ends: killed, the parent takes
+    its workers with it when their jobs end (they were left blocked in recv, adopted by
+    init, before)."""
+    import signal
+    import subprocess
+    import sys
+
+    code = ("import sys, time; sys.path.insert(0, %r)\n"
+            "from freecad_pcs.engine import parallel\n"
+            "def job(i):\n"
+            "    time.sleep(2)\n"
+            "parallel.fork_map(job, 4, 2)\n") % os.path.dirname(os.path.dirname(
+                os.path.dirname(os.path.abspath(__file__))))
+    proc = subprocess.Popen([sys.executable, "-c", code])
+    try:
+        deadline = time.time() + 20
+        kids = []
+        while time.time() < deadline and len(kids) < 2:
+            time.sleep(0.2)
+            kids = _children(proc.pid)
+        assert len(kids) == 2
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(5)
+        deadline = time.time() + 10
+        while time.time() < deadline and any(_alive(k) for k in kids):
+            time.sleep(0.2)
+        assert not any(_alive(k) for k in kids)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+def _children(pid):
+    out = []
+    for name in os.listdir("/proc"):
+        if name.isdigit():
+            try:
+                with open(f"/proc/{name}/stat") as fh:
+                    if int(fh.read().rsplit(")", 1)[1].split()[1]) == pid:
+                        out.append(int(name))
+            except (OSError, ValueError, IndexError):
+                pass
+    return out
+
+
+def _alive(pid):
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
 
 
 def _slow(i):

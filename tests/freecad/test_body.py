@@ -761,6 +761,17 @@ class TestPlacedAgain(ModelCase):
         self.assertVolume(b0.Shape, plate_volume(W=140.0))
         self.assertVolume(b1.Shape, plate_volume(W=140.0))
 
+    def test_a_copy_missing_a_feature_is_its_own_body(self):
+        """The user left the copy's pocket out: the copy is not the first part any more, so
+        it is built from its own features (a Body), not linked."""
+        model, _, _ = self.model()
+        model["bodies"][1]["features"] = model["bodies"][1]["features"][:1]
+        out = body.build_model(self.doc, model)
+        b0, b1 = out["bodies"]
+        self.assertEqual(b1.TypeId, "PartDesign::Body")
+        self.assertFalse(any(e.get("type") == "link" for e in out["features"]))
+        self.assertGreater(b1.Shape.Volume, b0.Shape.Volume)  # no pocket in it
+
     def test_part_mode_builds_the_copy_s_features(self):
         model, _, _ = self.model()
         out = body.build_model(self.doc, model, mode="part")

@@ -802,10 +802,6 @@ class TestViewProvidersSaveReopen(GuiDocumentTestCase):
             shutil.rmtree(folder, ignore_errors=True)
 
 
-if __name__ == "__main__":
-    unittest.main()
-
-
 class TestHeadlessFileOpens(GuiDocumentTestCase):
     def test_a_reconstructed_file_opens_with_its_part_shown(self):
         """`freecad-pcs reconstruct` saves without the GUI: no view data, and FreeCAD's GUI
@@ -847,3 +843,7 @@ class TestHeadlessFileOpens(GuiDocumentTestCase):
                 os.path.join(screenshot_dir(), "headless_file_opened.png"), 800, 600, "White")
         finally:
             shutil.rmtree(folder, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    unittest.main()
