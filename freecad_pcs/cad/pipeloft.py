@@ -28,11 +28,13 @@ import numpy as np
 import Part
 
 from freecad_pcs.cad import geometry
+from freecad_pcs.engine.pathfit import PLANAR
 
 #: A path lies in a plane when no point is farther from it than this, relative to its size
 #: (the engine's paths are fits through section centres: a bent rod's, drawn in a plane,
-#: came 2e-4 mm off it, 1.5e-6 of its size); it is drawn in that plane.
-PLANAR_TOLERANCE = 1e-3
+#: came 2e-4 mm off it, 1.5e-6 of its size); it is drawn in that plane. The engine's value,
+#: so a path it fitted as lines and arcs in its plane is drawn in that plane here.
+PLANAR_TOLERANCE = PLANAR
 
 
 class PipeLoftError(ValueError):
@@ -133,24 +135,15 @@ def squared(feature: dict) -> tuple[dict, list]:
 def path_plane(points) -> dict | None:
     """The plane a path lies in (PROFILE plane: origin its first point, xdir its chord),
     or None for a 3D path or a straight one (any plane holds a line: its own sketch is
-    placed on the plane through it and the profile's x direction, see :func:`make_spine`)."""
-    p = geometry.as_array(points, 3)
-    size = float(np.linalg.norm(np.ptp(p, axis=0)))
-    if size <= 0:
+    placed on the plane through it and the profile's x direction, see :func:`make_spine`).
+    The engine's :func:`freecad_pcs.engine.pathfit.path_frame`, as a PROFILE plane."""
+    from freecad_pcs.engine.pathfit import path_frame
+
+    fr = path_frame(geometry.as_array(points, 3))
+    if fr is None:
         return None
-    c = p.mean(axis=0)
-    _, s, vt = np.linalg.svd(p - c, full_matrices=False)
-    if float(np.abs((p - c) @ vt[1]).max()) <= PLANAR_TOLERANCE * size:
-        return None  # a line
-    n = vt[2]
-    if float(np.abs((p - c) @ n).max()) > PLANAR_TOLERANCE * size:
-        return None
-    x = p[-1] - p[0]
-    x = x - (x @ n) * n
-    if np.linalg.norm(x) <= 1e-9 * size:
-        x = vt[0]
-    return {"origin": p[0].tolist(), "normal": n.tolist(),
-            "xdir": (x / np.linalg.norm(x)).tolist()}
+    o, x, _, n = fr
+    return {"origin": o.tolist(), "normal": n.tolist(), "xdir": x.tolist()}
 
 
 def make_spine(doc, feature: dict, name: str, body=None):

@@ -1445,7 +1445,7 @@ def _set_candidates(body, sets) -> list[Candidate]:
 
     out = []
     for s in set_solids(sets, body.points, float(np.min(body.grid.step)), body.occ,
-                          body.slicer):
+                          body.slicer, (body.fn, body.fc, body.fa)):
         c = Candidate("set", s["role"], s["kind"], -1, 0.0, 0.0, [s["sweep"]["loop2d"]], None,
                       s["idx"], f"set {s['set']} ({s['kind']})")
         c.sweep = s["sweep"]

@@ -26,8 +26,8 @@ import math
 import numpy as np
 
 from freecad_pcs.engine.profiles import _segment_distances
-from freecad_pcs.engine.segment import (TANGENT_DEG, _join_angle, _junction, _on_carrier,
-                                        segment_path)
+from freecad_pcs.engine.segment import (TANGENT_DEG, _direction, _join_angle, _junction,
+                                        _on_carrier, segment_path)
 
 #: Out-of-plane tolerance of a planar path, in its size (as the builder's).
 PLANAR = 1e-3
@@ -47,9 +47,12 @@ CAP_COS = 0.999
 MAX_RMS = 0.05
 
 
-def _frame(p: np.ndarray):
-    """``(origin, xdir, ydir, normal)`` of a planar path (as the builder's ``path_plane``:
-    origin its first point, xdir its chord), or None (3D, or a straight line)."""
+def path_frame(p) -> tuple | None:
+    """``(origin, xdir, ydir, normal)`` of a planar path (``(k, 3)`` points): origin its first
+    point (in the plane), xdir its chord; None when it is 3D (out of its plane by more than
+    :data:`PLANAR` of its size) or a straight line (any plane holds it). The builder's
+    ``pipeloft.path_plane`` is this."""
+    p = np.asarray(p, dtype=np.float64)
     size = float(np.linalg.norm(np.ptp(p, axis=0)))
     if not size > 0:
         return None
@@ -139,7 +142,7 @@ def refine_path(path, r0: float, v, fn, fc, fa) -> dict | None:
     p = np.asarray(path, dtype=np.float64)
     if len(p) < 3 or not r0 > 0:
         return None
-    fr = _frame(p)
+    fr = path_frame(p)
     if fr is None:
         return None
     o, x, y, n = fr
@@ -237,7 +240,7 @@ def refine_path(path, r0: float, v, fn, fc, fa) -> dict | None:
         return None
     # the sketch a designer draws: the path starts at the origin, along +x
     start = np.asarray(out[0]["start"], dtype=float)
-    d = _start_direction(out[0])
+    d = _direction(out[0], False)
     rot = np.array([[d[0], d[1]], [-d[1], d[0]]])  # turns d onto +x
 
     def moved(u):
@@ -253,17 +256,6 @@ def refine_path(path, r0: float, v, fn, fc, fa) -> dict | None:
     return {"plane": plane, "segments": out, "points2d": q.tolist(),
             "path": chain_points(out, plane, 0.5 * radius), "sigma": sigma,
             "radius": radius, "caps": caps, "vertices": used}
-
-
-def _start_direction(sg: dict) -> np.ndarray:
-    """Unit direction of travel at a SEG's start."""
-    a = np.asarray(sg["start"], dtype=float)
-    if sg["type"] == "line":
-        d = np.asarray(sg["end"], dtype=float) - a
-    else:
-        rho = a - np.asarray(sg["center"], dtype=float)
-        d = np.array([-rho[1], rho[0]]) * (1.0 if sg["ccw"] else -1.0)
-    return d / max(float(np.linalg.norm(d)), 1e-300)
 
 
 def chain_points(segments, plane: dict, step: float) -> list:

@@ -505,12 +505,13 @@ def helix_meridian(tube: Tube, cell: float) -> dict | None:
 
 
 def set_solids(sets, points: np.ndarray, cell: float, occ: np.ndarray | None = None,
-               slicer=None) -> list[dict]:
+               slicer=None, faces=None) -> list[dict]:
     """Each usable set's solid on the grid ``points`` (k, 3) of a body (``cell``: its step;
     ``occ``: which points are inside the mesh, to prolong a sweep, loft or helix to its ends:
     the sets' sections stop short of the caps, by half a section step or more; ``slicer``: a
     :class:`slices.MeshSlicer` of the body, to move a sweep's path onto the mesh's section
-    centroids, :func:`_recentred`).
+    centroids, :func:`_recentred`; ``faces``: the body's face normals, centroids and areas,
+    to fit a sweep's path to the mesh, :func:`_fitted`).
 
     Returns ``[{"set", "kind", "role", "idx", "sweep"}]``: the set's id and kind, ``"add"``
     or ``"cut"`` by its material, the indices of the points inside, and the FEATURE
@@ -527,7 +528,7 @@ def set_solids(sets, points: np.ndarray, cell: float, occ: np.ndarray | None = N
             continue
         p = st.get("params") or {}
         try:
-            solid, sweep = _solid(kind, p, cell, points, occ, slicer)
+            solid, sweep = _solid(kind, p, cell, points, occ, slicer, faces)
         except (KeyError, TypeError, ValueError, ZeroDivisionError, FloatingPointError):
             solid, sweep = None, None
         if solid is None or sweep is None:
@@ -651,7 +652,7 @@ def _centroid(q: np.ndarray) -> np.ndarray:
 FIT_LOSS = 0.002
 
 
-def _fitted(p: dict, tube, cell: float, points, occ, slicer):
+def _fitted(p: dict, tube, cell: float, points, occ, slicer, faces):
     """``(tube, fit)``: the sweep's tube along its path fitted to the mesh as lines and arcs
     (:func:`pathfit.refine_path`; its ends on the caps, where the mesh has them, else grown
     as before), when that agrees with the grid at least as well (to :data:`FIT_LOSS`); else
@@ -661,7 +662,7 @@ def _fitted(p: dict, tube, cell: float, points, occ, slicer):
     from freecad_pcs.engine.pathfit import refine_path
 
     r0 = 0.5 * float(np.ptp(np.asarray(tube.polys[0]), axis=0).max())
-    fn, fc, fa = _face_data(slicer)
+    fn, fc, fa = faces
     try:
         fit = refine_path(tube.centres, r0, slicer.v, fn, fc, fa)
     except (ValueError, np.linalg.LinAlgError, FloatingPointError):
@@ -678,19 +679,7 @@ def _fitted(p: dict, tube, cell: float, points, occ, slicer):
     return new, fit
 
 
-def _face_data(slicer):
-    """The slicer's mesh's face normals, centroids and areas (kept on it)."""
-    got = getattr(slicer, "_pcs_face_data", None)
-    if got is None:
-        tri = slicer.v[slicer.f]
-        cr = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        fa = 0.5 * np.linalg.norm(cr, axis=1)
-        got = (cr / np.maximum(2 * fa, 1e-300)[:, None], tri.mean(axis=1), fa)
-        slicer._pcs_face_data = got
-    return got
-
-
-def _solid(kind, p, cell, points=None, occ=None, slicer=None):
+def _solid(kind, p, cell, points=None, occ=None, slicer=None, faces=None):
     if kind == "sweep":
         if slicer is not None:
             p = _recentred(p, slicer, cell)
@@ -698,8 +687,8 @@ def _solid(kind, p, cell, points=None, occ=None, slicer=None):
         if tube is None:
             return None, None
         fit = None
-        if slicer is not None and occ is not None:
-            tube, fit = _fitted(p, tube, cell, points, occ, slicer)
+        if slicer is not None and occ is not None and faces is not None:
+            tube, fit = _fitted(p, tube, cell, points, occ, slicer, faces)
         # the path's points a profile size apart (at most 60): a B-spline through every
         # station's centre wiggles with their noise, and OCC's pipe then fails ("command not
         # done" on a bent rod whose path points were 2 mm apart, 6 mm thick)
