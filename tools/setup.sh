@@ -31,13 +31,18 @@ if [ ! -x .venv/bin/python ]; then
     echo "setup: creating .venv (system site packages)"
     /usr/bin/python3 -m venv --system-site-packages .venv
 fi
-if ! .venv/bin/python -c "import trimesh, manifold3d, pytest" >/dev/null 2>&1; then
+# manifold3d makes the built-in samples (tests, demo): its 4.0 tessellates them otherwise (the
+# mug's handle came out different and two pipeline tests failed), so it stays below 4 until
+# the samples are checked against it
+if ! .venv/bin/python -c "import trimesh, manifold3d, pytest, sys, importlib.metadata as m
+sys.exit(int(m.version('manifold3d').split('.')[0]) >= 4)" >/dev/null 2>&1; then
     echo "setup: pip install trimesh manifold3d pytest"
     .venv/bin/python -m pip install -q --disable-pip-version-check \
-        "trimesh>=4" "manifold3d>=2.5" "pytest>=7"
+        "trimesh>=4" "manifold3d>=2.5,<4" "pytest>=7"
 fi
 .venv/bin/python - <<'PY'
-import numpy, scipy, sklearn, trimesh, matplotlib
+import importlib.metadata, numpy, scipy, sklearn, trimesh, matplotlib
 print(f"setup: ok (numpy {numpy.__version__}, scipy {scipy.__version__}, "
-      f"scikit-learn {sklearn.__version__}, trimesh {trimesh.__version__})")
+      f"scikit-learn {sklearn.__version__}, trimesh {trimesh.__version__}, "
+      f"manifold3d {importlib.metadata.version('manifold3d')})")
 PY
