@@ -1675,12 +1675,21 @@ def _designer_loop(q, size, free_tol) -> dict:
         prim = segment_loop(q)
     except (ValueError, np.linalg.LinAlgError, FloatingPointError):
         prim = None
+    loose = prim is None and free_tol > 2e-4 * size
+    if loose:
+        # no chain within the loop's own noise (a scan's outline wobbles more than its
+        # point-to-point noise says): lines and arcs within what the thinning below accepts
+        try:
+            prim = segment_loop(q, tol=free_tol, dense_only=True)
+        except (ValueError, np.linalg.LinAlgError, FloatingPointError):
+            prim = None
+    if loose:
+        # the points thinned as well (what the builder draws if the chain will not solve)
+        thin = simplify_loop(q, free_tol)
+        # thinning may cut across a narrow neck: keep the finer loop then
+        if not self_intersects(thin) or self_intersects(qs):
+            qs = thin
     if prim is None:
-        if free_tol > 2e-4 * size:
-            thin = simplify_loop(q, free_tol)
-            # thinning may cut across a narrow neck: keep the finer loop then
-            if not self_intersects(thin) or self_intersects(qs):
-                qs = thin
         try:
             prim = fit_primitive(qs, closed=True)
         except (ValueError, np.linalg.LinAlgError, FloatingPointError):

@@ -613,6 +613,42 @@ def _chain(carriers: list, size: float, tangent_deg: float) -> list:
     return segments
 
 
+#: Consecutive carriers that do not meet (two circles apart, a line missing a circle) farther
+#: than this share of the size get a short line between them (see :func:`_bridged`); a
+#: smaller gap is closed by the sketch's coincidence or tangency (half the builder's solver
+#: tolerance, ``cad.sketch.SOLVER_TOLERANCE``).
+BRIDGE_TOL = 1e-2
+
+
+def _bridged(carriers: list, segments: list, size: float) -> list:
+    """The closed chain of :func:`_chain` with every segment ending on its own carrier.
+
+    Where two carriers do not meet (two circles apart, a line missing a circle: a loose fit
+    of a scan), their junction lies on neither, and an arc from it is not on its circle (the
+    Sketcher's coincidences then pull the arc off its fit, farther than the solver check
+    accepts, and the loop was drawn as a polyline). Where the two projections of the junction
+    on the carriers are more than :data:`BRIDGE_TOL` apart, each segment ends at its own and
+    a short line joins the two ends."""
+    m = len(segments)
+    segments = [dict(sg) for sg in segments]
+    out = []
+    for i in range(m):
+        out.append(segments[i])
+        x = np.asarray(segments[i]["end"], dtype=float)
+        e = _on_carrier(carriers[i], x)
+        b = _on_carrier(carriers[(i + 1) % m], x)
+        if float(np.linalg.norm(e - b)) > BRIDGE_TOL * size:
+            segments[i]["end"] = [float(t) for t in e]
+            segments[(i + 1) % m]["start"] = [float(t) for t in b]
+            out.append(_line(e, b))
+    if len(out) == m:
+        return out
+    n = len(out)
+    for i in range(n):
+        out[i]["end"] = list(out[(i + 1) % n]["start"])
+    return out
+
+
 def normal_noise(p: np.ndarray) -> float:
     """Robust standard deviation of a closed polyline's points across the curve.
 
@@ -780,7 +816,7 @@ def _dense_pieces(p: np.ndarray, q: np.ndarray, rms_tol: float, size: float,
         if not new_err < err:
             break
         carriers, segments, err = new_carriers, new_segments, new_err
-    return {"segments": segments}
+    return {"segments": _bridged(carriers, segments, size)}
 
 
 def _rms(q: np.ndarray, segments: list) -> float:
@@ -878,7 +914,8 @@ def _smooth_polygon(vertex: dict | None) -> bool:
 # --------------------------------------------------------------------------------------------
 
 
-def segment_loop(points2d, closed: bool = True, tol: float | None = None) -> dict | None:
+def segment_loop(points2d, closed: bool = True, tol: float | None = None,
+                 dense_only: bool = False) -> dict | None:
     """Lines, arcs or a circle fitted to a closed planar loop (CAD tessellation or scan).
 
     1. Repeated points and vertices on the chord of their neighbours are dropped; the loop is
@@ -904,6 +941,10 @@ def segment_loop(points2d, closed: bool = True, tol: float | None = None) -> dic
     tol : float, optional
         Fit tolerance in the loop's units (vertex residual for the vertex method, RMS of a
         piece for the dense method); default relative to the size as above.
+    dense_only : bool
+        Skip the vertex method (step 2): for a loop known not to be an exact tessellation (a
+        scan's outline, tried again at a looser ``tol``), where it costs most of the time and
+        gives no chain.
 
     Returns
     -------
@@ -945,6 +986,13 @@ def segment_loop(points2d, closed: bool = True, tol: float | None = None) -> dic
     if area < 0:
         v, p = v[::-1].copy(), p[::-1].copy()
     size = profile_size(resample_closed(v, 256))
+    if dense_only:
+        dense = _segment_dense(v, tol, size)
+        if dense is not None and dense.get("type") == "circle":
+            return _circle(np.asarray(dense["center2d"]), dense["radius"], p)
+        if dense is not None and len(dense["segments"]) <= MAX_SEGMENTS:
+            return _finish(dense["segments"], p, TANGENT_DEG[1])
+        return None
     vertex = _segment_vertices(v, tol if tol is not None else VERTEX_TOL * size, size)
     if vertex is not None and vertex.get("type") == "circle":
         return _circle(np.asarray(vertex["center2d"]), vertex["radius"], p)

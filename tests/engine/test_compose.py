@@ -354,6 +354,31 @@ def test_free_form_loops_are_simplified_to_a_fraction_of_a_grid_cell():
     assert abs(area - exact) < 0.01 * exact
 
 
+@pytest.mark.parametrize("seed", [0, 2])
+def test_a_wobbly_scan_outline_is_lines_and_arcs(seed):
+    # a scanned outline wobbles (here 0.25 % of its size, at 37 and 53 waves a turn) more than
+    # its point-to-point noise says: no chain fits within that noise, and the Pad's loop was
+    # left a polyline of ~70 edges; now lines and arcs within the quarter cell the thinning
+    # accepts anyway, the points thinned as before
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 2 * np.pi, 600, endpoint=False)
+    r = (30 + 4 * np.sin(3 * t + rng.uniform(0, 6)) + 2 * np.cos(5 * t)
+         + 0.1 * np.sin(37 * t) + 0.08 * np.sin(53 * t + 1))
+    prof = np.column_stack([r * np.cos(t), r * np.sin(t)]) + rng.normal(0, 0.02, (600, 2))
+    v, f = arrays(mf.Manifold.extrude(mf.CrossSection([prof]), 10))
+    m = composed(v, f)
+    (ft,) = m["bodies"][0]["features"]
+    (lp,) = ft["loops"]
+    prim = lp["primitive"]
+    assert prim is not None and prim["type"] == "polygon"
+    assert 6 <= len(prim["segments"]) <= 24
+    assert {sg["type"] for sg in prim["segments"]} <= {"line", "arc"}
+    assert len(lp["points2d"]) < 150  # thinned, not the 600 points
+    size = float(np.ptp(prof, axis=0).max())
+    assert prim["fit_error"] < 0.003 * size
+    assert m["iou"] > 0.99
+
+
 def test_a_cache_shared_by_calls_gives_the_same_model():
     v, f = compose.prepare_for_compose(*plate_part())
     params = compose.ComposeParams()

@@ -503,3 +503,75 @@ def test_an_open_path_of_lines_and_an_arc():
     t = np.linspace(0, 1, 200)
     wiggle = np.stack([100 * t, 3 * np.sin(40 * t)], axis=1)
     assert segment_path(wiggle, 0.01) is None
+
+
+def test_carriers_that_do_not_meet_are_bridged():
+    """A stadium whose right end circle (r 0.9) misses both straight sides (y = +-1): the
+    junctions of _chain lie on only one of the carriers they join, 0.1 off the other (the
+    Sketcher's joins pulled such an arc off its fit, were rejected, and the loop was drawn as
+    a polyline). _bridged ends each segment on its own carrier and joins the ends with a short
+    line; a chain whose carriers meet is left as it is."""
+    from freecad_pcs.engine import segment as sg
+
+    def arc_pts(c, r, a0, a1):
+        t = np.linspace(a0, a1, 12)
+        return np.column_stack([c[0] + r * np.cos(t), c[1] + r * np.sin(t)])
+
+    def chain(r_right):
+        carriers = [
+            ("line", np.array([0.0, -1.0]), np.array([1.0, 0.0]),
+             np.column_stack([np.linspace(-1, 1, 12), np.full(12, -1.0)])),
+            ("arc", np.array([1.0, 0.0]), r_right,
+             arc_pts((1.0, 0.0), r_right, -math.pi / 2, math.pi / 2), True),
+            ("line", np.array([0.0, 1.0]), np.array([-1.0, 0.0]),
+             np.column_stack([np.linspace(1, -1, 12), np.full(12, 1.0)])),
+            ("arc", np.array([-1.0, 0.0]), 1.0,
+             arc_pts((-1.0, 0.0), 1.0, math.pi / 2, 3 * math.pi / 2), True),
+        ]
+        return carriers, sg._chain(carriers, 4.0, sg.TANGENT_DEG[1])
+
+    carriers, segs = chain(0.9)
+    # the junction is on the circle (the line's foot projected), 0.1 off the bottom side
+    assert abs(segs[0]["end"][1] + 1.0) == pytest.approx(0.1, abs=1e-9)
+    out = sg._bridged(carriers, segs, 4.0)
+    assert [s["type"] for s in out] == ["line", "line", "arc", "line", "line", "arc"]
+    for i, s in enumerate(out):
+        assert s["end"] == out[(i + 1) % len(out)]["start"]
+        if s["type"] == "arc":
+            for key in ("start", "end"):
+                d = np.linalg.norm(np.subtract(s[key], s["center"]))
+                assert abs(d - s["radius"]) < 1e-12
+    bridges = [s for s in out if s["type"] == "line"
+               and np.linalg.norm(np.subtract(s["end"], s["start"])) < 0.2]
+    assert len(bridges) == 2
+    for b in bridges:
+        assert np.linalg.norm(np.subtract(b["end"], b["start"])) == pytest.approx(0.1, abs=0.01)
+    carriers, segs = chain(1.0)  # the sides touch the circle: nothing to bridge
+    assert sg._bridged(carriers, segs, 4.0) == segs
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_a_wavy_scan_outline_at_a_loose_tolerance(seed):
+    """A smooth wavy outline (three, five and seven lobes) with noise, segmented densely at a
+    loose tolerance (compose's second try for a scan's outline): a closed chain of at most
+    MAX_SEGMENTS lines and arcs whose arcs end on their circles (within the bridge
+    tolerance), within the tolerance of the points."""
+    from freecad_pcs.engine import segment as sg
+
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 2 * np.pi, 500, endpoint=False)
+    r = (30 + 6 * np.cos(3 * t + rng.uniform(0, 6)) + 3 * np.sin(5 * t + rng.uniform(0, 6))
+         + 1.5 * np.cos(7 * t))
+    p = np.column_stack([r * np.cos(t), r * np.sin(t)]) + rng.normal(0, 0.08, (500, 2))
+    size = float(np.ptp(p, axis=0).max())
+    prim = segment_loop(p, tol=0.002 * size, dense_only=True)
+    assert prim is not None and prim["type"] == "polygon"
+    segs = prim["segments"]
+    assert len(segs) <= sg.MAX_SEGMENTS
+    for i, s in enumerate(segs):
+        assert s["end"] == segs[(i + 1) % len(segs)]["start"]
+        if s["type"] == "arc":
+            for key in ("start", "end"):
+                d = np.linalg.norm(np.subtract(s[key], s["center"]))
+                assert abs(d - s["radius"]) <= sg.BRIDGE_TOL * size
+    assert prim["fit_error"] <= 0.003 * size
