@@ -140,6 +140,19 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
     result : PcsResult
     model : MeshModel (the working mesh, for plots and the CAD layer)
     """
+    # one BLAS / OpenMP thread for the whole run (the caller's setting comes back after): the
+    # engine's matrices are small and its parallel work is its own worker processes; threads
+    # fighting busy cores cost most where a machine is loaded (busted's embedding 0.5-2.3 s
+    # against 0.04 s with one thread, measured with other work running)
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - ships with scikit-learn
+        return _analyze_mesh(mesh, params, progress, cancel, path, stop_after)
+    with threadpool_limits(1):
+        return _analyze_mesh(mesh, params, progress, cancel, path, stop_after)
+
+
+def _analyze_mesh(mesh, params, progress, cancel, path, stop_after):
     params = params or AnalysisParams()
     clock = _Clock(progress, cancel)
     t_all = time.perf_counter()

@@ -429,3 +429,23 @@ def test_compact_result_json_holds_the_same_numbers(analysed):
     rows = np.array([[1.23456789123, -0.000123456789, 5e-12], [1e20, 3.0, -7.25]])
     assert resultio._rows(rows, 8) == [resultio._vec(r, 8) for r in rows]
     assert resultio._rows(np.array([[np.nan, 1.0]]), 5) == [[None, 1.0]]
+
+
+def test_the_engine_runs_on_one_blas_thread_and_gives_the_setting_back():
+    # threads fighting busy cores cost most on a loaded machine (busted's embedding took
+    # 0.5-2.3 s with two OpenBLAS threads, 0.04 s with one): the run limits them, and the
+    # caller (FreeCAD's GUI) gets its own setting back
+    import trimesh
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    def threads():
+        return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+
+    seen = []
+    with threadpool_limits(2):
+        before = threads()
+        analyze_mesh(trimesh.creation.box((10.0, 6.0, 4.0)), AnalysisParams(n_seeds=40),
+                     progress=lambda *a: seen.append(threads()))
+        after = threads()
+    assert seen and all(t == [1] * len(before) for t in seen)
+    assert after == before
