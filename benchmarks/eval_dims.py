@@ -7,7 +7,9 @@ For every part of DIR (``<kind>_<seed>.json`` beside its STL) the engine compose
 and every true dimension of ``info["dims"]`` (lengths, widths, thicknesses, diameters; not
 positions, counts or chamfers) is looked up among the model's values: Pad / Pocket lengths,
 circle diameters, rectangle width / height, segment lengths, arc radii, each loop's overall
-width and height, a hexagon's across-flats, a revolve profile's radii and heights. Prints how
+width and height, a hexagon's across-flats, a revolve profile's radii and heights, a
+Revolution's angle, the distance of a revolved or helical circle's centre from its axis (an
+elbow's bend radius, a spring's coil radius: the sketch's ``CenterX``). Prints how
 many are within 0.5 % and how many equal the round value (after design-intent snapping).
 
 ``--engine`` runs the whole engine (sections and sets first, as ``reconstruct`` does) instead
@@ -28,7 +30,8 @@ import numpy as np  # noqa: E402
 from freecad_pcs.engine import compose, meshprep  # noqa: E402
 
 SKIP = {"n_holes", "z0", "corner_radius", "inner_fillet", "edge_size", "bore_chamfer",
-        "boss_center", "bolt_circle_diameter"}
+        "boss_center", "bolt_circle_diameter",
+        "turns", "taper", "sweep"}  # a spring's count of turns, a wing's ratio and tip offset
 
 
 def true_dims(d, key=""):
@@ -76,8 +79,14 @@ def model_values(model) -> np.ndarray:
                         vals += [2 * sg["radius"], sg["radius"]]
                     if ft["type"] == "revolve":  # (r, z): radii and heights
                         vals += [2 * abs(a[0]), abs(a[1])]
+                if p.get("type") == "circle" and ft["type"] in ("revolve", "helix"):
+                    # the circle's centre from the axis (the sketch's V axis): an elbow's bend
+                    # radius, a spring's coil radius (the sketch's CenterX distance)
+                    vals.append(abs(float(p["center2d"][0])))
             if ft["type"] == "helix":
                 vals += [ft["pitch"], ft["height"]]
+            if ft["type"] == "revolve":
+                vals.append(float(ft.get("angle", 360.0)))  # the Revolution's Angle
             for sg in (ft.get("path_sketch") or {}).get("segments", []):
                 if sg["type"] == "arc":
                     vals.append(sg["radius"])

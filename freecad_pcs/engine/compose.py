@@ -1588,12 +1588,118 @@ def _set_feature(c, it, k, body, free_tol, memo) -> dict:
         _fit_pipe_path(feat, body, sw.get("fit"))
     elif kind == "revolve":
         feat["angle"] = float(sw["angle"])
+        _fit_revolved_circle(feat, body)
     elif kind == "helix":
         feat.update(pitch=float(sw["pitch"]), height=float(sw["height"]),
                     left_handed=bool(sw["left_handed"]))
     feat["gain"] = float(it["gain"])
     feat["source"] = c.source
     return feat
+
+
+#: A revolve's angle (degrees) snaps to a round value within this (see snap_features).
+ANGLE_SNAP_DEG = 1e-3
+
+#: A revolved circle's refit to the mesh vertices: the vertices within this share of its
+#: radius of the circle (in the half-plane of distance from the axis and height along it).
+TORUS_BAND = 0.15
+
+
+def _fit_revolved_circle(feat: dict, body) -> None:
+    """A revolved circle (an elbow, a ring) and its axis fitted again to the mesh's vertices,
+    in place.
+
+    The set's profile is a section's circle, through points on the tessellation's facets: the
+    chords of a bend sit inside its surface (an elbow's 8 mm tube came back 7.96, 0.5 % small),
+    and its axis is the sections' (a few hundredths of a degree off). A CAD export's vertices
+    lie on the torus itself. The vertices near the tube (within :data:`TORUS_BAND` of its
+    radius, at their distance from the axis and height along it) are fitted with a torus by
+    least squares: axis (point and direction), the circle's distance from it and height
+    along it, its radius. An axis within :data:`AXIS_SNAP_DEG` of a world axis is that axis
+    (then fitted again about it), and so is the sketch's x direction then. The fit replaces the
+    section's when the circle moves by little (3 % of its radius) and fits the vertices better
+    than the section's points fit it (its RMS is the fit error, the design-intent snap's
+    uncertainty)."""
+    from scipy.optimize import least_squares
+
+    loops = feat.get("loops") or []
+    prim = (loops[0].get("primitive") or {}) if len(loops) == 1 else {}
+    if prim.get("type") != "circle" or float(prim["center2d"][0]) <= 0:
+        return
+    pl = feat["plane"]
+    o = np.asarray(pl["origin"], dtype=float)
+    n = np.asarray(pl["normal"], dtype=float)
+    x = np.asarray(pl["xdir"], dtype=float)
+    y = np.cross(n, x)
+    c0, r0 = np.asarray(prim["center2d"], dtype=float), float(prim["radius"])
+    d = np.asarray(body.v, dtype=float) - o
+    h = d @ y
+    rho = np.linalg.norm(d - h[:, None] * y, axis=1)
+    near = np.abs(np.hypot(rho - c0[0], h - c0[1]) - r0) <= TORUS_BAND * r0
+    if int(near.sum()) < 12:
+        return
+    p = d[near]
+
+    def unpack(q, axis):
+        a = q[0] * x + q[1] * n
+        if axis is None:
+            axis = y + q[5] * x + q[6] * n
+            axis = axis / np.linalg.norm(axis)
+        return a, axis
+
+    def residuals(q, axis=None):
+        a, ax = unpack(q, axis)
+        e = p - a
+        hh = e @ ax
+        rr = np.linalg.norm(e - hh[:, None] * ax, axis=1)
+        return np.hypot(rr - q[2], hh - q[3]) - q[4]
+
+    try:
+        sol = least_squares(residuals, [0.0, 0.0, c0[0], c0[1], r0, 0.0, 0.0], method="lm")
+        q = sol.x
+        a, ax = unpack(q, None)
+        snapped = _canonical_sign(ax)
+        aligned = bool(np.max(np.abs(snapped)) == 1.0)
+        if aligned:
+            ax = snapped if snapped @ y > 0 else -snapped
+            sol = least_squares(residuals, q[:5], method="lm", args=(ax,))
+            q = sol.x
+            a, _ = unpack(q, ax)
+    except (ValueError, np.linalg.LinAlgError):
+        return
+    rms = float(np.sqrt(np.mean(sol.fun ** 2)))
+    big_r, z0, r = float(q[2]), float(q[3]), abs(float(q[4]))
+    if not all(np.isfinite([big_r, z0, r, rms])):
+        return
+    if (abs(r - r0) > 0.03 * r0 or np.hypot(big_r - c0[0], z0 - c0[1]) > 0.03 * r0
+            or not rms < float(prim.get("fit_error") or np.inf)):
+        return
+    x1 = x - (x @ ax) * ax
+    x1 /= np.linalg.norm(x1)
+    if aligned:
+        x2 = _canonical_sign(x1)
+        if np.max(np.abs(x2)) == 1.0 and abs(float(x2 @ ax)) < 1e-12:
+            x1 = x2 if x2 @ x1 > 0 else -x2
+    pl["origin"] = (o + a).tolist()
+    pl["xdir"] = x1.tolist()
+    pl["normal"] = np.cross(x1, ax).tolist()
+    prim["center2d"] = [big_r, z0]
+    prim["radius"] = r
+    prim["fit_error"] = rms
+    # the sweep from the same vertices: their angles about the axis (from the sketch plane)
+    # span it, the profile's plane at one end; taken when the plane is at that end within
+    # 0.05 degrees and the sweep within half a degree of the set's
+    angle = float(feat.get("angle", 360.0))
+    if angle >= 360.0:
+        return
+    e = p - a
+    th = np.sort(np.arctan2(e @ np.cross(ax, x1), e @ x1))
+    gaps = np.diff(np.concatenate([th, th[:1] + 2 * np.pi]))
+    k = int(np.argmax(gaps))
+    lo, hi = th[(k + 1) % len(th)], th[k]
+    sweep = float(np.degrees((hi - lo) % (2 * np.pi)))
+    if abs(sweep - angle) <= 0.5 and min(abs(lo), abs(hi)) <= np.radians(0.05):
+        feat["angle"] = sweep
 
 
 def _fit_pipe_path(feat: dict, body, fit: dict | bool | None = None) -> None:
@@ -1798,7 +1904,7 @@ def snap_features(feats: list[dict], size: float, rel_tol: float = 2e-5, _sn=Non
     with a :class:`~freecad_pcs.engine.snap.Recorder` (``_sn``) collects them, extrude lengths
     included as evidence. Returns the :class:`~freecad_pcs.engine.snap.Snapper` summary.
     """
-    from freecad_pcs.engine.snap import Recorder, Snapper, unify
+    from freecad_pcs.engine.snap import Recorder, Snapper, snap_value, unify
 
     base_tol = rel_tol * size
     if _sn is None:
@@ -1841,6 +1947,10 @@ def snap_features(feats: list[dict], size: float, rel_tol: float = 2e-5, _sn=Non
             ft["height"] = sn(float(ft["height"]))
         if ft["type"] == "pipe" and ft.get("path_sketch"):
             _snap_pipe_path(ft, sn, base_tol)
+        if ft["type"] == "revolve" and float(ft.get("angle", 360.0)) < 360.0:
+            # a sweep fitted to a CAD export's vertices (float32: 89.999996); a sweep from the
+            # grid is a few hundredths of a degree off and stays as measured
+            ft["angle"] = snap_value(float(ft["angle"]), 1.0, ANGLE_SNAP_DEG)
         arc_centres = [np.asarray(sg["center"], dtype=float) for lp in ft["loops"]
                        for sg in (lp.get("primitive") or {}).get("segments", [])
                        if sg.get("type") == "arc"]

@@ -678,3 +678,45 @@ def test_rigid_map_refuses_a_mirror_image():
     assert compose._rigid_map(v0, v0 @ np.diag([1.0, -1.0, 1.0]).T + 5.0) is None
     got = compose._rigid_map(v0, v0 + [5.0, 0.0, 0.0])
     assert got is not None and np.allclose(got[0], np.eye(3)) and np.allclose(got[1], [5, 0, 0])
+
+
+def test_a_revolved_circle_is_fitted_to_the_vertices_of_its_torus():
+    # an elbow (R 39, r 8, 90 degrees about z from the xz plane) as a CAD export's vertices in
+    # float32, its set's profile the section's circle on the facets' chords (r 7.96, R 38.95,
+    # the axis 0.05 degrees off): the torus fitted to the vertices gives the designed tube and
+    # bend radii, the axis and sketch plane the world's, and the sweep 90 degrees
+    from types import SimpleNamespace
+
+    th, ph = np.meshgrid(np.radians(np.linspace(0.0, 90.0, 25)),
+                         np.linspace(0, 2 * np.pi, 32, endpoint=False))
+    rho = 39.0 + 8.0 * np.cos(ph)
+    v = np.column_stack([(rho * np.cos(th)).ravel(), (rho * np.sin(th)).ravel(),
+                         (8.0 * np.sin(ph) + 5.0).ravel()]).astype(np.float32)
+    tilt = np.radians(0.05)
+    feat = {"type": "revolve", "angle": 90.03,
+            "plane": {"origin": [0.01, 0.0, 5.0], "normal": [0.0, -np.cos(tilt), np.sin(tilt)],
+                      "xdir": [1.0, 0.0, 0.0]},
+            "loops": [{"points2d": [], "primitive": {"type": "circle", "center2d": [38.95, 0.0],
+                                                     "radius": 7.96, "fit_error": 0.03}}]}
+    feat["plane"]["normal"] = list(np.cross(feat["plane"]["xdir"],
+                                            [0.0, np.sin(tilt), np.cos(tilt)]))
+    compose._fit_revolved_circle(feat, SimpleNamespace(v=v.astype(float)))
+    prim = feat["loops"][0]["primitive"]
+    assert prim["radius"] == pytest.approx(8.0, abs=1e-5)
+    assert prim["center2d"][0] == pytest.approx(39.0, abs=1e-5)
+    assert feat["plane"]["origin"][2] + prim["center2d"][1] == pytest.approx(5.0, abs=1e-5)
+    assert prim["fit_error"] < 1e-5
+    assert feat["plane"]["xdir"] == [1.0, 0.0, 0.0]
+    assert [abs(t) for t in feat["plane"]["normal"]] == [0.0, 1.0, 0.0]
+    assert feat["angle"] == pytest.approx(90.0, abs=1e-4)
+    compose.snap_features([feat], 100.0)
+    assert feat["angle"] == 90.0 and prim["radius"] == 8.0
+    # a circle the vertices do not fit better (a scan's noise larger than its sections'
+    # error) is left as it was
+    noisy = v + np.random.default_rng(0).normal(0, 0.5, v.shape)
+    feat2 = {"type": "revolve", "angle": 90.0, "plane": {"origin": [0.0, 0.0, 5.0],
+             "normal": [0.0, -1.0, 0.0], "xdir": [1.0, 0.0, 0.0]},
+             "loops": [{"points2d": [], "primitive": {"type": "circle", "center2d": [39.0, 0.0],
+                                                      "radius": 8.0, "fit_error": 0.01}}]}
+    compose._fit_revolved_circle(feat2, SimpleNamespace(v=noisy))
+    assert feat2["loops"][0]["primitive"]["radius"] == 8.0
