@@ -10,7 +10,9 @@
   engine, build, save, agreement), its report and a picture (mesh with the unexplained regions
   red, above the built part) written to ``--out`` (default ``out/eval-real``);
 * prints one Markdown table: features built, solids, volumetric IoU with the mesh (measured
-  on the built FreeCAD solid, not the engine's estimate), two-sided RMS deviation in % of the
+  on the built FreeCAD solid, not the engine's estimate), for a FreeCAD-made part also the IoU
+  with its exact solid (``truth_iou.py``: the mesh's chords sit inside curved faces, so only
+  this one says whether the designed part came back), two-sided RMS deviation in % of the
   box diagonal, unexplained share of the mesh surface, sketches fully constrained, seconds.
 """
 
@@ -74,15 +76,21 @@ def main(argv=None) -> int:
                 rep = json.load(fh)
         rows.append((name, code, rep, seconds))
         sys.stdout.flush()
+    truth = truth_ious(rows, args.out)
     print()
-    print("| part | features | solids | IoU | RMS mesh->model / model->mesh (% diag) | "
+    print("| part | features | solids | IoU | IoU vs exact solid | "
+          "RMS mesh->model / model->mesh (% diag) | "
           "unexplained | sketches fully constrained | s |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")
     ious = []
+    exact = []
     for name, code, rep, seconds in rows:
         if code != 0:
-            print(f"| {name} | exit {code} | | | | | | {seconds:.1f} |")
+            print(f"| {name} | exit {code} | | | | | | | {seconds:.1f} |")
             continue
+        t_iou = truth.get(name)
+        if t_iou is not None:
+            exact.append(t_iou)
         ag = rep.get("agreement") or {}
         feats = rep.get("features") or []
         links = [f for f in feats if f.get("ok") and f.get("type") == "link"]
@@ -98,13 +106,50 @@ def main(argv=None) -> int:
                if m2p else "")
         more = f" + {len(links)} links" if links else ""
         print(f"| {name} | {len(ok)} of {len(feats)}{more} | {solids} | "
-              f"{iou if iou is None else f'{iou:.3f}'} | {dev} | "
+              f"{iou if iou is None else f'{iou:.3f}'} | "
+              f"{'' if t_iou is None else f'{t_iou:.3f}'} | {dev} | "
               f"{100 * ag.get('unexplained_share', 1.0):.1f}% | {fc}/{len(ok)} | "
               f"{seconds:.1f} |")
     if ious:
         print(f"\nmean IoU {sum(ious) / len(ious):.3f} over {len(ious)} parts "
               f"({len(rows) - len(ious)} without a part)")
+    if exact:
+        print(f"mean IoU vs the exact solids {sum(exact) / len(exact):.3f} over {len(exact)} "
+              "FreeCAD-made parts")
     return 0
+
+
+def truth_ious(rows, out_dir) -> dict:
+    """``{name: IoU of the built part against its exact solid}`` for the parts with a
+    ``.brep`` beside their STL (``make_cad_parts.py``), by ``truth_iou.py`` in freecadcmd."""
+    import subprocess
+    import tempfile
+
+    from freecad_pcs.cad.env import find_freecadcmd
+
+    pairs = []
+    for name, code, rep, _ in rows:
+        fcstd = os.path.join(out_dir, os.path.splitext(name)[0] + ".FCStd")
+        src = rep.get("mesh") if isinstance(rep.get("mesh"), str) else ""
+        brep = os.path.splitext(src)[0] + ".brep"
+        if code == 0 and os.path.exists(fcstd) and os.path.exists(brep):
+            pairs.append([name, fcstd, brep])
+    exe = find_freecadcmd()
+    if not pairs or exe is None:
+        return {}
+    with tempfile.TemporaryDirectory() as tmp:
+        job, result = os.path.join(tmp, "job.json"), os.path.join(tmp, "out.json")
+        with open(job, "w", encoding="utf-8") as fh:
+            json.dump({"pairs": pairs, "out": result}, fh)
+        site = [p for p in sys.path if p.endswith("site-packages") and ".venv" in p]
+        env = dict(os.environ, PCS_TRUTH_JOB=job, HOME=tmp, MPLBACKEND="Agg",
+                   PYTHONPATH=os.pathsep.join([REPO] + site))
+        subprocess.run([exe, os.path.join(HERE, "truth_iou.py"), "-M", REPO], env=env,
+                       capture_output=True, timeout=60 * len(pairs))
+        if not os.path.exists(result):
+            return {}
+        with open(result, encoding="utf-8") as fh:
+            return json.load(fh)
 
 
 if __name__ == "__main__":

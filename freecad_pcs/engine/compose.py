@@ -1592,6 +1592,7 @@ def _set_feature(c, it, k, body, free_tol, memo) -> dict:
     elif kind == "helix":
         feat.update(pitch=float(sw["pitch"]), height=float(sw["height"]),
                     left_handed=bool(sw["left_handed"]))
+        _fit_helix_circle(feat, body)
     feat["gain"] = float(it["gain"])
     feat["source"] = c.source
     return feat
@@ -1700,6 +1701,65 @@ def _fit_revolved_circle(feat: dict, body) -> None:
     sweep = float(np.degrees((hi - lo) % (2 * np.pi)))
     if abs(sweep - angle) <= 0.5 and min(abs(lo), abs(hi)) <= np.radians(0.05):
         feat["angle"] = sweep
+
+
+#: A helical profile becomes the circle fitted to the wire's vertices when their RMS is below
+#: this share of its radius (a CAD export's, on the coil's surface) and below the profile's.
+HELIX_CIRCLE_RMS = 0.01
+
+
+def _fit_helix_circle(feat: dict, body) -> None:
+    """A coil's profile as the circle of its wire, fitted to the mesh's vertices, in place.
+
+    A helix set's profile is its sections' mean, whose points wobble (a FreeCAD-made spring's:
+    3 % of the wire's radius, 40 lines in the sketch). Unwound along the helix (each vertex's
+    height less the pitch times its turn about the axis, modulo the pitch, beside the profile),
+    the vertices of a wire swept along it lie on its profile. The vertices within half the
+    profile's size of its centre are fitted with a circle (``fit_circle_2d``) in the half-plane
+    of distance from the axis and unwound height; when that fits them within
+    :data:`HELIX_CIRCLE_RMS` of its radius, and better than the profile fits its own points,
+    the loop is that circle (the builder draws a circle with its Radius and centre)."""
+    from freecad_pcs.engine.profiles import fit_circle_2d
+
+    loops = feat.get("loops") or []
+    if len(loops) != 1 or len(loops[0].get("points2d") or []) < 8:
+        return
+    q = np.asarray(loops[0]["points2d"], dtype=float)
+    c_prof, r_prof, rms_prof = fit_circle_2d(q)
+    if not (np.isfinite(r_prof) and c_prof[0] > 0):
+        return
+    pl = feat["plane"]
+    o = np.asarray(pl["origin"], dtype=float)
+    n = np.asarray(pl["normal"], dtype=float)
+    x = np.asarray(pl["xdir"], dtype=float)
+    y = np.cross(n, x)
+    w = np.cross(y, x)
+    pitch = float(feat["pitch"])
+    d = np.asarray(body.v, dtype=float) - o
+    h = d @ y
+    rho = np.hypot(d @ x, d @ w)
+    theta = np.arctan2(d @ w, d @ x)
+    reach = 0.5 * float(np.ptp(q, axis=0).max())
+    best = None
+    for sense in (1.0, -1.0):  # the hand: the one the wire's vertices lie on
+        hu = h - sense * pitch * theta / (2 * np.pi)
+        hu = c_prof[1] + (hu - c_prof[1] + 0.5 * pitch) % pitch - 0.5 * pitch
+        near = np.hypot(rho - c_prof[0], hu - c_prof[1]) <= 1.5 * reach
+        if int(near.sum()) < 12:
+            continue
+        c, r, rms = fit_circle_2d(np.column_stack([rho[near], hu[near]]))
+        if np.isfinite(rms) and (best is None or rms < best[2]):
+            best = (c, r, rms)
+    if best is None:
+        return
+    c, r, rms = best
+    if not (rms <= HELIX_CIRCLE_RMS * r and rms < rms_prof
+            and abs(r - r_prof) <= 0.1 * r_prof and np.linalg.norm(c - c_prof) <= 0.1 * r_prof):
+        return
+    t = np.linspace(0.0, 2 * np.pi, 64, endpoint=False)
+    loops[0]["points2d"] = np.column_stack([c[0] + r * np.cos(t), c[1] + r * np.sin(t)]).tolist()
+    loops[0]["primitive"] = {"type": "circle", "center2d": [float(c[0]), float(c[1])],
+                             "radius": float(r), "fit_error": float(rms)}
 
 
 def _fit_pipe_path(feat: dict, body, fit: dict | bool | None = None) -> None:

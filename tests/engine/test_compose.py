@@ -720,3 +720,36 @@ def test_a_revolved_circle_is_fitted_to_the_vertices_of_its_torus():
                                                       "radius": 8.0, "fit_error": 0.01}}]}
     compose._fit_revolved_circle(feat2, SimpleNamespace(v=noisy))
     assert feat2["loops"][0]["primitive"]["radius"] == 8.0
+
+
+@pytest.mark.parametrize("hand", [1.0, -1.0])
+def test_a_coils_profile_is_the_circle_of_its_wire(hand):
+    # a spring's wire (coil radius 30, wire 3, pitch 13, three turns, either hand) as the
+    # vertices of a circle swept along the helix; the set's profile is its sections' mean,
+    # wobbling by 3 % of the wire's radius (drawn as 40 lines): unwound along the helix the
+    # vertices give the wire's circle, and the loop becomes that circle
+    from types import SimpleNamespace
+
+    th, ph = np.meshgrid(np.linspace(0.0, 6 * np.pi, 400), np.linspace(0, 2 * np.pi, 24,
+                                                                          endpoint=False))
+    rho = 30.0 + 3.0 * np.cos(ph)
+    h = 3.0 * np.sin(ph) + hand * 13.0 * th / (2 * np.pi)
+    v = np.column_stack([(rho * np.cos(th)).ravel(), (rho * np.sin(th)).ravel(), h.ravel()])
+    t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    wob = 3.0 * (1 + 0.04 * np.sin(5 * t))
+    prof = np.column_stack([30.0 + wob * np.cos(t), wob * np.sin(t)])
+    # the sketch plane holds the axis (its V axis, +z) and the profile at +x
+    plane = {"origin": [0.0, 0.0, 0.0], "normal": [0.0, -1.0, 0.0], "xdir": [1.0, 0.0, 0.0]}
+    feat = {"type": "helix", "pitch": 13.0, "height": 39.0, "left_handed": hand < 0,
+            "plane": plane, "loops": [{"points2d": prof.tolist(), "primitive": None}]}
+    compose._fit_helix_circle(feat, SimpleNamespace(v=v))
+    prim = feat["loops"][0]["primitive"]
+    assert prim["type"] == "circle"
+    assert prim["radius"] == pytest.approx(3.0, abs=1e-9)
+    assert prim["center2d"] == pytest.approx([30.0, 0.0], abs=1e-9)
+    assert len(feat["loops"][0]["points2d"]) == 64
+    # vertices off any wire (noise of 5 % of its radius) leave the profile as it was
+    noisy = v + np.random.default_rng(1).normal(0, 0.15, v.shape)
+    feat["loops"] = [{"points2d": prof.tolist(), "primitive": None}]
+    compose._fit_helix_circle(feat, SimpleNamespace(v=noisy))
+    assert feat["loops"][0]["primitive"] is None
