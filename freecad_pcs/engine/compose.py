@@ -2024,6 +2024,10 @@ def snap_features(feats: list[dict], size: float, rel_tol: float = 2e-5, _sn=Non
                 shared = any(np.linalg.norm(c - a) <= 10 * tol for a in arc_centres)
                 if aligned and not shared:
                     prim["center2d"] = [sn(x, tol) for x in prim["center2d"]]
+                elif ft["type"] in ("revolve", "helix") and prim["center2d"][0] > 0:
+                    # its distance from the axis (the sketch's V axis, whatever the plane's
+                    # turn about it): a spring's coil radius, an elbow's bend radius
+                    prim["center2d"] = [sn(prim["center2d"][0], tol), prim["center2d"][1]]
             elif prim.get("type") == "polygon" and aligned and _all_axis_lines(prim):
                 for sg in prim["segments"]:
                     sg["start"] = [sn(x, tol) for x in sg["start"]]

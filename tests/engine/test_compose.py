@@ -753,3 +753,27 @@ def test_a_coils_profile_is_the_circle_of_its_wire(hand):
     feat["loops"] = [{"points2d": prof.tolist(), "primitive": None}]
     compose._fit_helix_circle(feat, SimpleNamespace(v=noisy))
     assert feat["loops"][0]["primitive"] is None
+
+
+def test_a_revolved_or_coiled_circles_distance_from_its_axis_snaps_in_any_plane():
+    # a helix's sketch plane turns about the axis with the coil's start (here 0.9 degrees off
+    # the world's xz plane): its circle's centre is not a world position, but its distance from
+    # the sketch's V axis (the helix's) is the coil radius a designer typed
+    a = np.radians(0.9)
+    feat = {"type": "helix", "pitch": 13.0, "height": 39.0, "left_handed": False,
+            "plane": {"origin": [33.0, 33.0, 3.0], "normal": [np.sin(a), -np.cos(a), 0.0],
+                      "xdir": [np.cos(a), np.sin(a), 0.0]},
+            "loops": [{"points2d": [], "primitive": {"type": "circle", "center2d":
+                                                     [29.99991, -0.00045], "radius": 2.99998,
+                                                     "fit_error": 1e-5}}]}
+    compose.snap_features([feat], 100.0)
+    prim = feat["loops"][0]["primitive"]
+    assert prim["center2d"] == [30.0, -0.00045]
+    assert prim["radius"] == 3.0
+    # an extrusion's circle in such a plane keeps its centre
+    feat2 = {**feat, "type": "extrude", "length": 10.0, "plane": dict(feat["plane"]),
+             "loops": [{"points2d": [], "primitive": {"type": "circle", "center2d":
+                                                      [29.99991, -0.00045], "radius": 2.99998,
+                                                      "fit_error": 1e-5}}]}
+    compose.snap_features([feat2], 100.0)
+    assert feat2["loops"][0]["primitive"]["center2d"] == [29.99991, -0.00045]
