@@ -48,9 +48,10 @@ def true_dims(d, key=""):
         yield key, float(d)
 
 
-def model_values(model) -> np.ndarray:
-    """Every size a designer could read off the model's features and sketches."""
-    vals = []
+def model_values(model) -> tuple[np.ndarray, np.ndarray]:
+    """Every size a designer could read off the model's features and sketches, and apart
+    every angle (a Revolution's, matched only against true angles)."""
+    vals, angles = [], []
     for b in model["bodies"]:
         for ft in b["features"]:
             if ft["type"] == "extrude":
@@ -86,13 +87,14 @@ def model_values(model) -> np.ndarray:
             if ft["type"] == "helix":
                 vals += [ft["pitch"], ft["height"]]
             if ft["type"] == "revolve":
-                vals.append(float(ft.get("angle", 360.0)))  # the Revolution's Angle
+                angles.append(float(ft.get("angle", 360.0)))  # the Revolution's Angle
             for sg in (ft.get("path_sketch") or {}).get("segments", []):
                 if sg["type"] == "arc":
                     vals.append(sg["radius"])
                 else:
                     vals.append(float(np.linalg.norm(np.subtract(sg["end"], sg["start"]))))
-    return np.array(vals) if vals else np.zeros(1)
+    return (np.array(vals) if vals else np.zeros(1),
+            np.array(angles) if angles else np.zeros(1))
 
 
 def main(folder: str, engine: bool = False) -> int:
@@ -106,19 +108,20 @@ def main(folder: str, engine: bool = False) -> int:
 
             res, _ = analyze_mesh(path[:-5] + ".stl", AnalysisParams(
                 workers=AnalysisParams.command_line_workers()))
-            vals = model_values(res.model)
+            vals, angles = model_values(res.model)
         else:
             v, f = meshprep.load_mesh_arrays(path[:-5] + ".stl")
             v, f = compose.prepare_for_compose(v, f)
-            vals = model_values(compose.compose(v, f))
+            vals, angles = model_values(compose.compose(v, f))
         for key, d in true_dims(info["dims"]):
             total += 1
-            j = int(np.argmin(np.abs(vals - d)))
-            if abs(vals[j] - d) <= 0.005 * d:
+            pool = angles if key == "angle" else vals
+            j = int(np.argmin(np.abs(pool - d)))
+            if abs(pool[j] - d) <= 0.005 * d:
                 recovered += 1
-                exact += int(abs(vals[j] - d) <= 1e-6 * d)
+                exact += int(abs(pool[j] - d) <= 1e-6 * d)
             else:
-                misses.append((os.path.basename(path), key, d, float(vals[j])))
+                misses.append((os.path.basename(path), key, d, float(pool[j])))
     if not total:
         print(f"no parts in {folder}")
         return 1

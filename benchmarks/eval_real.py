@@ -144,9 +144,15 @@ def truth_ious(rows, out_dir) -> dict:
         site = [p for p in sys.path if p.endswith("site-packages") and ".venv" in p]
         env = dict(os.environ, PCS_TRUTH_JOB=job, HOME=tmp, MPLBACKEND="Agg",
                    PYTHONPATH=os.pathsep.join([REPO] + site))
-        subprocess.run([exe, os.path.join(HERE, "truth_iou.py"), "-M", REPO], env=env,
-                       capture_output=True, timeout=60 * len(pairs))
+        try:
+            done = subprocess.run([exe, os.path.join(HERE, "truth_iou.py"), "-M", REPO],
+                                  env=env, capture_output=True, text=True,
+                                  timeout=60 * len(pairs))
+            err = done.stderr
+        except (subprocess.TimeoutExpired, OSError) as exc:  # the parts written so far count
+            err = str(exc)
         if not os.path.exists(result):
+            print(f"truth_iou.py gave no result: {err[-500:]}", file=sys.stderr)
             return {}
         with open(result, encoding="utf-8") as fh:
             return json.load(fh)

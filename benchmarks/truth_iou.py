@@ -10,7 +10,8 @@ that says whether the designed part came back. Both are measured the same way: t
 fine deflection), not OCC booleans, which fail on coincident faces (the exact result).
 
 Job (``PCS_TRUTH_JOB``, JSON): ``{"pairs": [[name, fcstd, brep], ...], "out": path}``; writes
-``{name: iou or null}`` to ``out`` and ends with ``os._exit``.
+``{name: iou or null}`` to ``out`` after every part and ends with ``os._exit``. Only
+PartDesign Bodies and Links are read (the default ``--features body``).
 """
 
 import json
@@ -65,12 +66,14 @@ def main() -> int:
         except Exception:  # noqa: BLE001 - one part failing must not lose the others
             traceback.print_exc()
             out[name] = None
-    with open(job["out"], "w", encoding="utf-8") as fh:
-        json.dump(out, fh)
+        # written after every part: a hang or a crash on one keeps the ones before it
+        with open(job["out"] + ".tmp", "w", encoding="utf-8") as fh:
+            json.dump(out, fh)
+        os.replace(job["out"] + ".tmp", job["out"])
     return 0
 
 
-if __name__ == "__main__" or "FreeCAD" in sys.modules:
+if os.environ.get("PCS_TRUTH_JOB"):  # freecadcmd runs it (as a script, maybe twice)
     code = 1
     try:
         code = main()

@@ -1637,6 +1637,12 @@ def _fit_revolved_circle(feat: dict, body) -> None:
     h = d @ y
     rho = np.linalg.norm(d - h[:, None] * y, axis=1)
     near = np.abs(np.hypot(rho - c0[0], h - c0[1]) - r0) <= TORUS_BAND * r0
+    angle = float(feat.get("angle", 360.0))
+    if angle < 360.0:
+        # only the sector the revolve sweeps (5 degrees either side): what it joins (a mug's
+        # wall at the handle's ends) must not pull the axis
+        th0 = np.degrees(np.arctan2(d @ np.cross(y, x), d @ x)) % 360.0
+        near &= (th0 <= angle + 5.0) | (th0 >= 355.0)
     if int(near.sum()) < 12:
         return
     p = d[near]
@@ -1670,10 +1676,13 @@ def _fit_revolved_circle(feat: dict, body) -> None:
         return
     rms = float(np.sqrt(np.mean(sol.fun ** 2)))
     big_r, z0, r = float(q[2]), float(q[3]), abs(float(q[4]))
-    if not all(np.isfinite([big_r, z0, r, rms])):
+    fit_error = prim.get("fit_error")
+    if not (all(np.isfinite([big_r, z0, r, rms])) and np.all(np.isfinite(a))
+            and np.all(np.isfinite(ax))):
         return
     if (abs(r - r0) > 0.03 * r0 or np.hypot(big_r - c0[0], z0 - c0[1]) > 0.03 * r0
-            or not rms < float(prim.get("fit_error") or np.inf)):
+            or float(ax @ y) < np.cos(np.radians(2.0)) or float(np.linalg.norm(a)) > r0
+            or (fit_error is not None and not rms < float(fit_error))):
         return
     x1 = x - (x @ ax) * ax
     x1 /= np.linalg.norm(x1)
@@ -1681,26 +1690,33 @@ def _fit_revolved_circle(feat: dict, body) -> None:
         x2 = _canonical_sign(x1)
         if np.max(np.abs(x2)) == 1.0 and abs(float(x2 @ ax)) < 1e-12:
             x1 = x2 if x2 @ x1 > 0 else -x2
+    sweep = angle
+    if angle < 360.0:
+        # the sweep from the same vertices: their angles about the axis from the sketch plane
+        # (turning towards axis x xdir, as the builder's Revolution does) span it; the fit is
+        # taken only when the profile's plane is at the start within 0.05 degrees and the
+        # sweep within half a degree of the set's (else the start face would turn off the
+        # mesh's cap, with nothing left to correct it)
+        e = p - a
+        th = np.sort(np.arctan2(e @ np.cross(ax, x1), e @ x1))
+        gaps = np.diff(np.concatenate([th, th[:1] + 2 * np.pi]))
+        k = int(np.argmax(gaps))
+        lo, hi = th[(k + 1) % len(th)], th[k]
+        sweep = float(np.degrees((hi - lo) % (2 * np.pi)))
+        if abs(sweep - angle) > 0.5 or abs(lo) > np.radians(0.05):
+            return
+    normal = np.cross(x1, ax)
+    if not (np.all(np.isfinite(x1)) and np.all(np.isfinite(normal))):
+        return
     pl["origin"] = (o + a).tolist()
     pl["xdir"] = x1.tolist()
-    pl["normal"] = np.cross(x1, ax).tolist()
+    pl["normal"] = normal.tolist()
+    feat["angle"] = sweep
     prim["center2d"] = [big_r, z0]
     prim["radius"] = r
     prim["fit_error"] = rms
-    # the sweep from the same vertices: their angles about the axis (from the sketch plane)
-    # span it, the profile's plane at one end; taken when the plane is at that end within
-    # 0.05 degrees and the sweep within half a degree of the set's
-    angle = float(feat.get("angle", 360.0))
-    if angle >= 360.0:
-        return
-    e = p - a
-    th = np.sort(np.arctan2(e @ np.cross(ax, x1), e @ x1))
-    gaps = np.diff(np.concatenate([th, th[:1] + 2 * np.pi]))
-    k = int(np.argmax(gaps))
-    lo, hi = th[(k + 1) % len(th)], th[k]
-    sweep = float(np.degrees((hi - lo) % (2 * np.pi)))
-    if abs(sweep - angle) <= 0.5 and min(abs(lo), abs(hi)) <= np.radians(0.05):
-        feat["angle"] = sweep
+    t = np.linspace(0.0, 2 * np.pi, 64, endpoint=False)
+    loops[0]["points2d"] = np.column_stack([big_r + r * np.cos(t), z0 + r * np.sin(t)]).tolist()
 
 
 #: A helical profile becomes the circle fitted to the wire's vertices when their RMS is below
@@ -2024,7 +2040,8 @@ def snap_features(feats: list[dict], size: float, rel_tol: float = 2e-5, _sn=Non
                 shared = any(np.linalg.norm(c - a) <= 10 * tol for a in arc_centres)
                 if aligned and not shared:
                     prim["center2d"] = [sn(x, tol) for x in prim["center2d"]]
-                elif ft["type"] in ("revolve", "helix") and prim["center2d"][0] > 0:
+                elif (not aligned and ft["type"] in ("revolve", "helix")
+                      and prim["center2d"][0] > 0):
                     # its distance from the axis (the sketch's V axis, whatever the plane's
                     # turn about it): a spring's coil radius, an elbow's bend radius
                     prim["center2d"] = [sn(prim["center2d"][0], tol), prim["center2d"][1]]

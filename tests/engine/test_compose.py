@@ -707,7 +707,9 @@ def test_a_revolved_circle_is_fitted_to_the_vertices_of_its_torus():
     assert feat["plane"]["origin"][2] + prim["center2d"][1] == pytest.approx(5.0, abs=1e-5)
     assert prim["fit_error"] < 1e-5
     assert feat["plane"]["xdir"] == [1.0, 0.0, 0.0]
-    assert [abs(t) for t in feat["plane"]["normal"]] == [0.0, 1.0, 0.0]
+    assert feat["plane"]["normal"] == [0.0, -1.0, 0.0]  # right-handed: n x xdir = the axis
+    assert np.cross(feat["plane"]["normal"], feat["plane"]["xdir"]).tolist() == [0, 0, 1]
+    assert len(feat["loops"][0]["points2d"]) == 64
     assert feat["angle"] == pytest.approx(90.0, abs=1e-4)
     compose.snap_features([feat], 100.0)
     assert feat["angle"] == 90.0 and prim["radius"] == 8.0
@@ -720,6 +722,17 @@ def test_a_revolved_circle_is_fitted_to_the_vertices_of_its_torus():
                                                       "radius": 8.0, "fit_error": 0.01}}]}
     compose._fit_revolved_circle(feat2, SimpleNamespace(v=noisy))
     assert feat2["loops"][0]["primitive"]["radius"] == 8.0
+    # the elbow on the other side of its profile's plane (-90 to 0 degrees: the Revolution
+    # would turn away from it) is not fitted, nor is its plane moved
+    mirrored = v.astype(float) * np.array([1.0, -1.0, 1.0])
+    feat3 = {"type": "revolve", "angle": 90.0, "plane": {"origin": [0.0, 0.0, 5.0],
+             "normal": [0.0, -1.0, 0.0], "xdir": [1.0, 0.0, 0.0]},
+             "loops": [{"points2d": [], "primitive": {"type": "circle", "center2d":
+                                                      [38.95, 0.0], "radius": 7.96,
+                                                      "fit_error": 0.03}}]}
+    compose._fit_revolved_circle(feat3, SimpleNamespace(v=mirrored))
+    assert feat3["loops"][0]["primitive"]["radius"] == 7.96
+    assert feat3["plane"]["origin"] == [0.0, 0.0, 5.0]
 
 
 @pytest.mark.parametrize("hand", [1.0, -1.0])

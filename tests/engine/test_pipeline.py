@@ -447,5 +447,6 @@ def test_the_engine_runs_on_one_blas_thread_and_gives_the_setting_back():
         analyze_mesh(trimesh.creation.box((10.0, 6.0, 4.0)), AnalysisParams(n_seeds=40),
                      progress=lambda *a: seen.append(threads()))
         after = threads()
+    assert before  # an OpenBLAS / BLAS library is there to limit
     assert seen and all(t == [1] * len(before) for t in seen)
     assert after == before
