@@ -435,11 +435,14 @@ def test_the_engine_runs_on_one_blas_thread_and_gives_the_setting_back():
     # threads fighting busy cores cost most on a loaded machine (busted's embedding took
     # 0.5-2.3 s with two OpenBLAS threads, 0.04 s with one): the run limits them, and the
     # caller (FreeCAD's GUI) gets its own setting back
+    import sklearn.cluster  # noqa: F401 - its OpenMP runtime is a pool to limit too
     import trimesh
     from threadpoolctl import threadpool_info, threadpool_limits
 
     def threads():
-        return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+        # every pool threadpoolctl sees: OpenBLAS on Debian 12; on Debian 13 numpy's BLAS is
+        # the generic libblas.so.3, which it does not recognise, and only OpenMP shows
+        return [i["num_threads"] for i in threadpool_info()]
 
     seen = []
     with threadpool_limits(2):
@@ -447,6 +450,6 @@ def test_the_engine_runs_on_one_blas_thread_and_gives_the_setting_back():
         analyze_mesh(trimesh.creation.box((10.0, 6.0, 4.0)), AnalysisParams(n_seeds=40),
                      progress=lambda *a: seen.append(threads()))
         after = threads()
-    assert before  # an OpenBLAS / BLAS library is there to limit
+    assert before  # a BLAS or OpenMP pool is there to limit
     assert seen and all(t == [1] * len(before) for t in seen)
     assert after == before
