@@ -1623,15 +1623,14 @@ def _fit_revolved_circle(feat: dict, body) -> None:
     uncertainty)."""
     from scipy.optimize import least_squares
 
+    from freecad_pcs.engine.setcands import _plane as plane_frame
+
     loops = feat.get("loops") or []
     prim = (loops[0].get("primitive") or {}) if len(loops) == 1 else {}
     if prim.get("type") != "circle" or float(prim["center2d"][0]) <= 0:
         return
     pl = feat["plane"]
-    o = np.asarray(pl["origin"], dtype=float)
-    n = np.asarray(pl["normal"], dtype=float)
-    x = np.asarray(pl["xdir"], dtype=float)
-    y = np.cross(n, x)
+    o, x, y, n = plane_frame(feat)
     c0, r0 = np.asarray(prim["center2d"], dtype=float), float(prim["radius"])
     d = np.asarray(body.v, dtype=float) - o
     h = d @ y
@@ -1736,6 +1735,7 @@ def _fit_helix_circle(feat: dict, body) -> None:
     :data:`HELIX_CIRCLE_RMS` of its radius, and better than the profile fits its own points,
     the loop is that circle (the builder draws a circle with its Radius and centre)."""
     from freecad_pcs.engine.profiles import fit_circle_2d
+    from freecad_pcs.engine.setcands import _plane as plane_frame
 
     loops = feat.get("loops") or []
     if len(loops) != 1 or len(loops[0].get("points2d") or []) < 8:
@@ -1744,11 +1744,7 @@ def _fit_helix_circle(feat: dict, body) -> None:
     c_prof, r_prof, rms_prof = fit_circle_2d(q)
     if not (np.isfinite(r_prof) and c_prof[0] > 0):
         return
-    pl = feat["plane"]
-    o = np.asarray(pl["origin"], dtype=float)
-    n = np.asarray(pl["normal"], dtype=float)
-    x = np.asarray(pl["xdir"], dtype=float)
-    y = np.cross(n, x)
+    o, x, y, _ = plane_frame(feat)
     w = np.cross(y, x)
     pitch = float(feat["pitch"])
     d = np.asarray(body.v, dtype=float) - o
