@@ -1534,6 +1534,7 @@ def _designer_form(seq, cands, dirs, body, params, memo: dict | None = None) -> 
                 else "Groove"
             feat = {"name": name, "type": "revolve", "role": it["role"], "plane": plane,
                     "loops": loops, "angle": 360.0}
+            _fit_revolved_lines(feat, body)
         feat["gain"] = float(it["gain"])
         feat["source"] = f"{c.what}, {c.source}"
         feats.append(feat)
@@ -1589,6 +1590,7 @@ def _set_feature(c, it, k, body, free_tol, memo) -> dict:
     elif kind == "revolve":
         feat["angle"] = float(sw["angle"])
         _fit_revolved_circle(feat, body)
+        _fit_revolved_lines(feat, body)
     elif kind == "helix":
         feat.update(pitch=float(sw["pitch"]), height=float(sw["height"]),
                     left_handed=bool(sw["left_handed"]))
@@ -1716,6 +1718,261 @@ def _fit_revolved_circle(feat: dict, body) -> None:
     prim["fit_error"] = rms
     t = np.linspace(0.0, 2 * np.pi, 64, endpoint=False)
     loops[0]["points2d"] = np.column_stack([big_r + r * np.cos(t), z0 + r * np.sin(t)]).tolist()
+
+
+#: A revolve profile's line is fitted again to the vertices of the facets along it: those
+#: whose centres lie within this many grid cells of it (at their distance from the axis and
+#: height along it) and whose normals turn less than :data:`REVOLVE_LINE_DEG` from its normal.
+REVOLVE_LINE_BAND = 1.5
+REVOLVE_LINE_DEG = 20.0
+#: ... and a line drawn (or fitted) within this (degrees) of the sketch's u or v axis keeps to
+#: that axis; one within four times this too, when the axis fits its vertices about as well.
+REVOLVE_AXIS_DEG = 0.5
+
+
+def _weighted_median(x, w) -> float:
+    i = np.argsort(x)
+    cw = np.cumsum(w[i])
+    return float(x[i][min(int(np.searchsorted(cw, 0.5 * cw[-1])), len(x) - 1)])
+
+
+def _weighted_line(q, w):
+    """``(centre, unit direction)`` of the weighted total-least-squares line through ``q``."""
+    c = (q * w[:, None]).sum(axis=0) / w.sum()
+    e = (q - c) * np.sqrt(w)[:, None]
+    _, _, vt = np.linalg.svd(e, full_matrices=False)
+    return c, vt[0]
+
+
+def _fit_revolved_lines(feat: dict, body) -> None:
+    """A full revolve's straight profile edges (a shaft's steps, a flange's bore, a cup's
+    cone) fitted again to the mesh's vertices, in place; the corners are where the fitted
+    lines meet.
+
+    The profile comes from the occupancy grid and the slices through the facets: the chords
+    of a turned surface sit inside it (a flange's 28 mm bore came back 27.82, a 110 mm rim
+    109.65), and a cone's edge comes as a few lines with kinks. A CAD export's vertices lie on
+    the surface itself. For each line of the profile the facets along it (centre within
+    :data:`REVOLVE_LINE_BAND` grid cells, normal within :data:`REVOLVE_LINE_DEG` of the line's)
+    give their vertices as (distance from the axis, height along it), each weighted by a third
+    of its facet's area; a line within :data:`REVOLVE_AXIS_DEG` of the sketch's u or v axis
+    takes that direction and the vertices' weighted median offset, any other is fitted by
+    weighted total least squares (trimmed once). A fit is taken when it moves the line by at
+    most the band and half the facets' area lies within a tenth of the band of it (one
+    surface, not two). Consecutive lines that come out as one line (a cone's pieces) become
+    one. Only lines between two lines are refitted (an arc's ends stay); the profile is kept
+    as it was when a corner moves by more than twice the band, an edge vanishes or the
+    outline's area changes its sign. The primitive's ``fit_error`` becomes the vertices' RMS
+    distance to their lines (what the design-intent snap then trusts)."""
+    from freecad_pcs.engine.setcands import _plane as plane_frame
+
+    if feat.get("type") != "revolve" or float(feat.get("angle", 360.0)) < 360.0:
+        return
+    o, x, y, n = plane_frame(feat)
+    band = REVOLVE_LINE_BAND * float(np.max(body.grid.step))
+    d = np.asarray(body.fc, dtype=float) - o
+    hc = d @ y
+    rad = d - hc[:, None] * y
+    rc = np.linalg.norm(rad, axis=1)
+    rdir = rad / np.maximum(rc, 1e-300)[:, None]
+    fn = np.asarray(body.fn, dtype=float)
+    nr, nh = (fn * rdir).sum(axis=1), fn @ y
+    dv = np.asarray(body.v, dtype=float) - o
+    hv = dv @ y
+    rv = np.linalg.norm(dv - hv[:, None] * y, axis=1)
+    faces = np.asarray(body.f)
+    fa = np.asarray(body.fa, dtype=float)
+    cos_tol = np.cos(np.radians(REVOLVE_LINE_DEG))
+    sin_axis = np.sin(np.radians(REVOLVE_AXIS_DEG))
+    sin_axis_loose = np.sin(np.radians(4 * REVOLVE_AXIS_DEG))
+    # the facets' normals face out of the solid when the mesh's signed volume is positive:
+    # then a line takes only the facets facing its own side (a thin wall's other face, a
+    # band away, faces the other way)
+    tri = np.asarray(body.v, dtype=float)[faces]
+    vol = float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum()) / 6.0
+    facing = 1.0 if vol > 0 else -1.0
+
+    def med_res(q, w, line):
+        c, tt = line
+        return _weighted_median(np.abs((q - c) @ np.array([-tt[1], tt[0]])), w)
+
+    def fit(q, w, t):
+        """``(centre, direction)`` of the line through ``q`` (weights ``w``: the vertices'
+        facet areas) near direction ``t``, or None: along the sketch's u or v axis when it is
+        drawn within :data:`REVOLVE_AXIS_DEG` of it or its own fit is, or the axis fits the
+        vertices as well as a free line does (a scan's noise tilts the free one). The offset
+        along an axis is the area-weighted median; the free line's weights are clipped at
+        three times their median (a disc's centre vertex holds a third of its fan's area and
+        would tilt the line through its own noise)."""
+        wc = np.minimum(w, 3.0 * float(np.median(w)))
+        along = None
+        if min(abs(t[0]), abs(t[1])) <= sin_axis_loose:
+            k = int(np.argmax(np.abs(t)))  # the coordinate the line runs along
+            tt = np.zeros(2)
+            tt[k] = np.sign(t[k])
+            c = np.zeros(2)
+            c[1 - k] = _weighted_median(q[:, 1 - k], w)
+            c[k] = float(np.average(q[:, k], weights=w))
+            along = (c, tt)
+            if min(abs(t[0]), abs(t[1])) <= sin_axis:
+                return along
+        c, tt = _weighted_line(q, wc)
+        keep = np.abs((q - c) @ np.array([-tt[1], tt[0]])) <= 0.25 * band
+        if keep.sum() >= 3 and wc[keep].sum() > 0:
+            c, tt = _weighted_line(q[keep], wc[keep])
+        tt = tt if tt @ t >= 0 else -tt
+        if not np.all(np.isfinite(c)):
+            return along
+        if along is not None and (min(abs(tt[0]), abs(tt[1])) <= sin_axis
+                                  or med_res(q, wc, along) <= 1.25 * med_res(q, wc, (c, tt))):
+            return along
+        if float(tt @ t) < cos_tol:
+            return along
+        return c, tt
+
+    def on_line(q, w, line):
+        c, tt = line
+        r = (q - c) @ np.array([-tt[1], tt[0]])
+        return r, _weighted_median(np.abs(r), w) <= 0.1 * band
+
+    for lp in feat.get("loops") or []:
+        prim = lp.get("primitive") or {}
+        segs = prim.get("segments") or []
+        if prim.get("type") != "polygon" or len(segs) < 3:
+            continue
+        m = len(segs)
+        ccw = 1.0 if _area2(np.array([sg["start"] for sg in segs], dtype=float)) > 0 else -1.0
+        # per segment: its line (point, direction), refitted or as drawn, and the vertices
+        # that refitted it; None for an arc
+        lines, data = [], []
+        for i, sg in enumerate(segs):
+            lines.append(None)
+            data.append(None)
+            if sg.get("type") != "line":
+                continue
+            a = np.asarray(sg["start"], dtype=float)
+            e = np.asarray(sg["end"], dtype=float)
+            L = float(np.linalg.norm(e - a))
+            if not L > 0:
+                continue
+            t = (e - a) / L
+            lines[i] = (a, t)
+            if segs[i - 1].get("type") != "line" or segs[(i + 1) % m].get("type") != "line":
+                continue
+            nu = np.array([-t[1], t[0]])
+            s_ = (rc - a[0]) * t[0] + (hc - a[1]) * t[1]
+            off = (rc - a[0]) * nu[0] + (hc - a[1]) * nu[1]
+            sel = ((np.abs(off) <= band) & (s_ >= -band) & (s_ <= L + band)
+                   & (-facing * ccw * (nr * nu[0] + nh * nu[1]) >= cos_tol))
+            fi = np.flatnonzero(sel)
+            if len(fi) < 2:
+                continue
+            # the facets' vertices, each weighted by a third of its facet's area (a long
+            # facet of a cylinder outweighs a groove's few beside it)
+            vi, inv = np.unique(faces[fi].ravel(), return_inverse=True)
+            w = np.bincount(inv.ravel(), weights=np.repeat(fa[fi] / 3.0, 3), minlength=len(vi))
+            q = np.column_stack([rv[vi], hv[vi]])
+            if not w.sum() > 0:
+                continue
+            line = fit(q, w, t)
+            if line is None or abs(float((line[0] - a) @ nu)) > band:
+                continue
+            _, ok = on_line(q, w, line)
+            if ok:
+                lines[i] = line
+                data[i] = (q, w)
+        if not any(dt is not None for dt in data):
+            continue
+        # consecutive refitted lines that are one line (a cone drawn as a few) become one
+        groups = [[i] for i in range(m)]
+        merged = True
+        while merged and len(groups) > 3:
+            merged = False
+            for gi in range(len(groups)):
+                g, h = groups[gi], groups[(gi + 1) % len(groups)]
+                if g is h or data[g[0]] is None or data[h[0]] is None:
+                    continue
+                t1, t2 = lines[g[0]][1], lines[h[0]][1]
+                if abs(float(t1 @ t2)) < np.cos(np.radians(1.0)):
+                    continue
+                q = np.concatenate([data[g[0]][0], data[h[0]][0]])
+                w = np.concatenate([data[g[0]][1], data[h[0]][1]])
+                line = fit(q, w, t1)
+                if line is None:
+                    continue
+                _, ok = on_line(q, w, line)
+                if not ok:
+                    continue
+                g += h
+                for j in g:
+                    lines[j], data[j] = line, (q, w)
+                groups.pop((gi + 1) % len(groups))
+                merged = True
+                break
+        starts = [g[0] for g in groups]
+        corners, ok = [], True
+        for gi, g in enumerate(groups):
+            old = np.asarray(segs[g[0]]["start"], dtype=float)
+            la, lb = lines[groups[gi - 1][-1]], lines[g[0]]
+            if la is None or lb is None or segs[g[0]].get("type") != "line" \
+                    or segs[groups[gi - 1][-1]].get("type") != "line":
+                corners.append(old)
+                continue
+            (p1, d1), (p2, d2) = la, lb
+            det = -d1[0] * d2[1] + d1[1] * d2[0]
+            if abs(det) < 1e-9:
+                corners.append(p2 + ((old - p2) @ d2) * d2)
+            else:
+                rhs = p2 - p1
+                u = (-rhs[0] * d2[1] + rhs[1] * d2[0]) / det
+                corners.append(p1 + u * d1)
+            if not (np.all(np.isfinite(corners[-1]))
+                    and np.linalg.norm(corners[-1] - old) <= 2 * band):
+                ok = False
+                break
+        if not ok:
+            continue
+        pts = np.array(corners)
+        old_pts = np.array([segs[i]["start"] for i in starts], dtype=float)
+        all_pts = np.array([sg["start"] for sg in segs], dtype=float)
+        if (_area2(pts) * _area2(all_pts) <= 0
+                or np.min(np.linalg.norm(pts - np.roll(pts, -1, axis=0), axis=1))
+                <= 1e-6 * float(np.ptp(all_pts, axis=0).max())):
+            continue
+        # a corner on the axis stays on it (the profile of a solid of revolution)
+        pts[np.abs(old_pts[:, 0]) <= 1e-12, 0] = 0.0
+        new = []
+        for gi, g in enumerate(groups):
+            sg = dict(segs[g[0]])
+            if len(g) > 1:  # one line for the group: its last piece's join with the next
+                sg["tangent"] = segs[g[-1]].get("tangent", False)
+            if sg.get("type") == "line":
+                sg["start"] = pts[gi].tolist()
+                sg["end"] = pts[(gi + 1) % len(groups)].tolist()
+            new.append(sg)
+        # an arc between two groups keeps its own ends (its neighbours were not refitted)
+        prim["segments"] = new
+        if prim.get("name") == "rectangle":
+            ext = np.ptp(pts, axis=0)
+            if isinstance(prim.get("width"), (int, float)):
+                w_first = abs(prim["width"] - ext[0]) <= abs(prim["width"] - ext[1])
+                prim["width"], prim["height"] = ((float(ext[0]), float(ext[1])) if w_first
+                                                 else (float(ext[1]), float(ext[0])))
+            prim["center2d"] = (0.5 * (pts.min(axis=0) + pts.max(axis=0))).tolist()
+        resid = []
+        for g in groups:
+            if data[g[0]] is not None:
+                r, _ = on_line(*data[g[0]], lines[g[0]])
+                resid.append(r[np.abs(r) <= 0.25 * band])
+        resid = np.concatenate(resid) if resid else np.zeros(0)
+        if len(resid):
+            prim["fit_error"] = float(np.sqrt(np.mean(resid ** 2)))
+        if all(sg.get("type") == "line" for sg in new):
+            lp["points2d"] = pts.tolist()
+
+
+def _area2(p) -> float:
+    return 0.5 * float(np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]))
 
 
 #: A helical profile becomes the circle fitted to the wire's vertices when their RMS is below

@@ -790,3 +790,57 @@ def test_a_revolved_or_coiled_circles_distance_from_its_axis_snaps_in_any_plane(
                                                       "fit_error": 1e-5}}]}
     compose.snap_features([feat2], 100.0)
     assert feat2["loops"][0]["primitive"]["center2d"] == [29.99991, -0.00045]
+
+
+def _revolved(prof, n, turn=0.5):
+    """A turned part's mesh, its rings of ``n`` vertices turned by ``turn`` of a segment (so
+    the meridian plane x = 0 cuts its facets between vertices: on the chords)."""
+    m = mf.Manifold.revolve(mf.CrossSection([prof]), n).rotate([0, 0, 360.0 * turn / n])
+    return arrays(m)
+
+
+def _revolve_corners(m):
+    (body,) = m["bodies"]
+    (rev,) = [ft for ft in body["features"] if ft["type"] == "revolve"]
+    (lp,) = rev["loops"]
+    segs = lp["primitive"]["segments"]
+    assert all(sg["type"] == "line" for sg in segs)
+    return np.array([sg["start"] for sg in segs]), lp
+
+
+def test_a_revolve_profile_is_fitted_to_the_vertices_of_its_turned_faces():
+    # a thin tapered cup (wall 1, as the part generator's tapered_cup_1) in 40 segments: its
+    # meridian on the chords gave a bottom radius of 19.966 and a rim of 33.94; the lines
+    # refitted to the facets' vertices meet at the designed corners, the outer cone's facets
+    # not mixed with the inner cone's a millimetre away (they face the other way)
+    prof = [[0, 0], [20, 0], [34, 90], [33, 90], [19.7777777778, 5], [0, 5]]
+    pts, lp = _revolve_corners(composed(*_revolved(prof, 40)))
+    assert len(pts) == 6
+    for c in prof:
+        assert np.hypot(*(pts - np.abs(c)).T).min() < 1e-5, (c, pts.tolist())
+    assert lp["primitive"]["fit_error"] < 1e-5
+    assert np.allclose(lp["points2d"], pts)
+
+
+def test_a_revolve_profile_refit_on_a_noisy_scan_moves_towards_the_surface():
+    # a stepped shaft's vertices with 0.05 of noise (a scan's): the facets' median places
+    # every line closer to the true surface than the grid's profile did (0.09 off before)
+    prof = [[0, 0], [7, 0], [7, 30], [29, 30], [29, 55], [0, 55]]
+    v, f = _revolved(prof, 64)
+    v = v + np.random.default_rng(0).normal(0, 0.05, v.shape)
+    pts, lp = _revolve_corners(composed(v, f))
+    assert len(pts) == 6
+    err = [np.hypot(*(pts - c).T).min() for c in np.array(prof, dtype=float)]
+    assert max(err) < 0.04, err
+    assert 0.02 < lp["primitive"]["fit_error"] < 0.08  # the noise, not the chords
+
+
+def test_a_groove_beside_a_long_cylinder_does_not_pull_its_line():
+    # a 40 mm shaft with a 1 mm deep, 1.5 mm wide groove: the cylinder's line takes the
+    # vertices of the facets along it weighted by area, and its long facets outweigh the
+    # groove's within the band (an unweighted median put the cylinder at the groove's 19)
+    prof = [[0, 0], [20, 0], [20, 14], [19, 14], [19, 15.5], [20, 15.5], [20, 105], [0, 105]]
+    pts, _ = _revolve_corners(composed(*_revolved(prof, 48)))
+    assert len(pts) == len(prof)
+    for c in prof:
+        assert np.hypot(*(pts - np.array(c, dtype=float)).T).min() < 1e-5, (c, pts.tolist())
