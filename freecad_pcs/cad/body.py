@@ -635,7 +635,7 @@ def _body_feature(doc, body, feature, loops, entry, volume, tip):
     if kind == "pipe":
         pipeloft.set_pipe(obj, sk, *aux)
     elif kind == "loft":
-        pipeloft.set_loft(obj, sk, aux)
+        pipeloft.set_loft(obj, sk, aux, bool(feature.get("ruled", False)))
     elif kind == "extrude":
         obj.Type = "Length"
         obj.Length = float(feature["length"])
@@ -976,7 +976,7 @@ def _part_tool(doc, feature, loops, entry):
             pipeloft.set_pipe(tool, sk, *aux)
         else:
             tool = doc.addObject("Part::Loft", "Loft")
-            pipeloft.set_loft(tool, sk, aux)
+            pipeloft.set_loft(tool, sk, aux, bool(feature.get("ruled", False)))
     else:
         tool = doc.addObject("Part::Revolution", "Revolve")
         tool.Source = sk

@@ -300,15 +300,16 @@ def set_pipe(obj, sk, spine, subs) -> None:
         obj.Transition = "Transformed"
 
 
-def set_loft(obj, sk, sections) -> None:
-    """A PartDesign loft (or a ``Part::Loft``) from ``sk`` through ``sections`` (sketches)."""
+def set_loft(obj, sk, sections, ruled: bool = False) -> None:
+    """A PartDesign loft (or a ``Part::Loft``) from ``sk`` through ``sections`` (sketches);
+    ``ruled``: straight between consecutive sections (the FEATURE's ``ruled``)."""
     if obj.TypeId == "Part::Loft":
         obj.Sections = [sk] + list(sections)
         obj.Solid = True
-        obj.Ruled = False
+        obj.Ruled = bool(ruled)
         obj.Closed = False
         return
     obj.Profile = sk
     obj.Sections = list(sections)
-    obj.Ruled = False
+    obj.Ruled = bool(ruled)
     obj.Closed = False

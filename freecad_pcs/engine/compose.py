@@ -79,6 +79,12 @@ class ComposeParams:
     #: The PCS sets of kind sweep, loft, helical and partial revolve are candidates too
     #: (:mod:`setcands`): a bent tube is one Pipe, not a stack of Pads.
     set_features: bool = True
+    #: A body modelled as a stack of this many Pads or more along one direction (a free-form
+    #: part: busted's 14 slabs) is offered a loft through that direction's slices instead
+    #: (:meth:`_Direction.loft_candidate`); 0 turns it off.
+    loft_stack: int = 4
+    #: Slices the loft goes through (fewer where the grid sees no difference).
+    loft_sections: int = 12
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -491,6 +497,121 @@ class _Direction:
             return [(a, b, loops, _nesting(loops), ras)]
         mid = 0.5 * (a + b)
         return self._split(a, mid, depth + 1) + self._split(mid, b, depth + 1)
+
+    def loft_candidate(self, params: ComposeParams) -> "Candidate | None":
+        """A loft through the body's slices along this direction, as a candidate of kind
+        ``set`` (its FEATURE a ``loft``, as a loft set's, :mod:`setcands`):
+        ``params.loft_sections`` slices at equal steps over the body's extent (the ends half
+        a step in), their starts matched (:func:`setcands.loft_tube`), through fewer of them
+        where the grid sees no difference (:data:`setcands.THIN_LOSS`), the end sections
+        moved out straight to the mesh's ends (:meth:`_loft_inside`). None when a slice is
+        not one loop (a part with holes or branches along it is its Pads and Pockets) or
+        the loft cannot be made."""
+        from freecad_pcs.engine import profiles as pf
+        from freecad_pcs.engine.setcands import (LOFT_POINTS, MIN_POINTS, THIN_LOSS,
+                                                 loft_tube, self_intersects)
+
+        body = self.body
+        k = int(params.loft_sections)
+        if k < 2:
+            return None
+        ext = self.tmax - self.tmin
+        profs = []
+        for t in self.tmin + ext * (0.5 + np.arange(k)) / k:
+            loops, _ = self.slice_at(float(t))
+            if len(loops) != 1 or len(loops[0]) < 4:
+                return None
+            q = pf.resample_closed(np.asarray(loops[0], dtype=float), 64)
+            if _corners(q) > 1:
+                # a machined outline (corners a resampled loft would round off differently
+                # in every section: a wavy side, the fandisk's) is its Pads
+                return None
+            profs.append({"closed": True, "points2d": q.tolist(),
+                          "plane": {"origin": (float(t) * self.d).tolist(),
+                                    "normal": self.d.tolist(), "xdir": self.e1.tolist()}})
+        cell = float(np.min(body.grid.step))
+        best = None
+        try:
+            with np.errstate(all="ignore"):
+                for thin in (0.0, 0.5 * cell):
+                    tube = loft_tube({"profiles": profs}, cell, (0.0, 0.0), thin=thin)
+                    if tube is None or (best is not None
+                                        and len(tube.sections) >= len(best[1])):
+                        continue
+                    secs = [(float(np.asarray(pl["origin"]) @ self.d), np.asarray(q))
+                            for pl, q in tube.sections]
+                    idx, secs = self._loft_inside(secs, cell)
+                    occ = body.occ
+                    ins = np.zeros(len(occ), dtype=bool)
+                    ins[idx] = True
+                    union = np.count_nonzero(ins | occ)
+                    iou = np.count_nonzero(ins & occ) / union if union else 0.0
+                    if best is None or iou >= best[0] - THIN_LOSS:
+                        best = (iou, secs, idx, tube.corner)
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError):
+            return None
+        if best is None or len(best[2]) < MIN_POINTS:
+            return None
+        _, secs, idx, corner = best
+        for n_pts in (LOFT_POINTS, LOFT_POINTS // 2):
+            # resampled from the matched start: the sections' points correspond; fewer where
+            # a noisy section would cross itself
+            loops = [pf.resample_closed(q, n_pts) for _, q in secs]
+            if not any(self_intersects(q) for q in loops):
+                break
+        else:
+            return None
+        planes = [{"origin": (t * self.d).tolist(), "normal": self.d.tolist(),
+                   "xdir": self.e1.tolist()} for t, _ in secs]
+        sweep = {"type": "loft", "plane": planes[0], "loop2d": loops[0],
+                 "sections": [{"plane": pl, "loop2d": q} for pl, q in zip(planes[1:],
+                                                                          loops[1:])],
+                 "corner": bool(corner), "ruled": True}
+        c = Candidate("set", "add", "loft", self.index, secs[0][0], secs[-1][0],
+                      [loops[0]], None, idx,
+                      f"loft through {len(secs)} slices along ({self.d[0]:.3g}, "
+                      f"{self.d[1]:.3g}, {self.d[2]:.3g}) from {self.evidence}")
+        c.sweep = sweep
+        return c
+
+    def _loft_inside(self, secs, cell: float):
+        """``(grid indices inside, sections)`` of a loft through ``secs`` (``(t, (n, 2) loop)``
+        in this direction's frame, increasing t, points matched): between two sections the
+        loop blends linearly, sampled every half grid cell along the direction, each sample's
+        loop rastered in the direction's frame. The end sections move out straight, a cell at
+        a time, while most of the grid points the move adds are inside the mesh (as a loft
+        set's ends, :func:`setcands._grow`; at most to the body's extent); the sections come
+        back so moved."""
+        occ = self.body.occ
+        h = 0.5 * cell
+        parts = []
+        for (ta, qa), (tb, qb) in zip(secs[:-1], secs[1:]):
+            m = max(1, int(np.ceil((tb - ta) / h)))
+            for j in range(m):
+                w = (j + 0.5) / m
+                q = (1 - w) * qa + w * qb
+                parts.append(self.inside(ta + j * (tb - ta) / m, ta + (j + 1) * (tb - ta) / m,
+                                         self.frame.filled([q])))
+        ends = []
+        for side in (0, 1):
+            t_end, q = secs[0] if side == 0 else secs[-1]
+            ras = self.frame.filled([q])
+            room = (t_end - self.tmin) if side == 0 else (self.tmax - t_end)
+            grown = 0.0
+            while grown + cell <= room + 1e-12:
+                a, b = ((t_end - grown - cell, t_end - grown) if side == 0
+                        else (t_end + grown, t_end + grown + cell))
+                got = self.inside(a, b, ras)
+                if not len(got) or occ[got].mean() < 0.5:
+                    break
+                parts.append(got)
+                grown += cell
+            ends.append(grown)
+        secs = list(secs)
+        secs[0] = (secs[0][0] - ends[0], secs[0][1])
+        secs[-1] = (secs[-1][0] + ends[1], secs[-1][1])
+        idx = np.unique(np.concatenate(parts)) if parts else np.zeros(0, dtype=np.int64)
+        return idx, secs
 
     # occupancy of an extrusion candidate on the body's grid points
     def _prepare_points(self):
@@ -1319,8 +1440,16 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
             own = [replace(c, direction=k) for c in own]
             dir_objs.append(D)
             cands += own
-        own = cache[("sets", bi)]
+        own = list(cache[("sets", bi)])
         seq, score, state = select_features(cands + own, body.occ, params, costs[bi])
+        lofts = _stack_lofts(bi, seq, cands, dirs, dir_objs, params, cache)
+        if lofts:
+            # a stack of Pads along one direction (a free-form part) against a loft through
+            # its slices: the better by agreement less the cost of its features
+            own += lofts
+            got = select_features(cands + own, body.occ, params, costs[bi])
+            if got[1] - costs[bi] * len(got[0]) > score - costs[bi] * len(seq):
+                seq, score, state = got
         alt = None
         if own and any(cands_k >= len(cands) for cands_k, _, _ in seq):
             # the greedy selection takes a set's solid first when it gains most, and may be
@@ -1367,6 +1496,44 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
     return {"version": 1, "bodies": bodies_out,
             "iou": float(total_inter / total_union) if total_union else 0.0,
             "params": params.as_dict(), "seconds": time.perf_counter() - t_start}
+
+
+#: A slice resampled to 64 points that turns by this much (degrees) at more than one point is
+#: a machined outline, not a free-form one (busted's slices: 0-1 such points; the fandisk's
+#: 1-11), and gets no loft (:meth:`_Direction.loft_candidate`).
+LOFT_CORNER_DEG = 60.0
+
+
+def _corners(q) -> int:
+    """Points of a closed polygon where it turns by :data:`LOFT_CORNER_DEG` or more."""
+    a = q - np.roll(q, 1, axis=0)
+    b = np.roll(q, -1, axis=0) - q
+    ang = np.abs(np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], np.einsum("ij,ij->i", a, b)))
+    return int(np.count_nonzero(ang >= np.radians(LOFT_CORNER_DEG)))
+
+
+def _stack_lofts(bi, seq, cands, dirs, dir_objs, params, cache) -> list:
+    """Loft candidates (:meth:`_Direction.loft_candidate`) along each direction in which the
+    selection ``seq`` adds ``params.loft_stack`` or more extrusions (computed once per body
+    and direction, in ``cache``)."""
+    if params.loft_stack <= 0:
+        return []
+    count: dict = {}
+    for ci, role, _ in seq:
+        c = cands[ci] if ci < len(cands) else None
+        if c is not None and c.kind == "extrude" and role == "add":
+            count[c.direction] = count.get(c.direction, 0) + 1
+    out = []
+    for k, n in sorted(count.items()):
+        if n < params.loft_stack:
+            continue
+        key = ("loft",) + _direction_key(bi, dirs[k])
+        if key not in cache:
+            cache[key] = dir_objs[k].loft_candidate(params)
+        c = cache[key]
+        if c is not None:
+            out.append(replace(c, direction=k))
+    return out
 
 
 def _direction_key(bi: int, dd: dict) -> tuple:
@@ -1581,7 +1748,7 @@ def _set_feature(c, it, k, body, free_tol, memo) -> dict:
         feat["sections"] = [{"plane": dict(s["plane"]),
                              "loops": [_smooth_loop(s["loop2d"], corner)]}
                             for s in sw["sections"]]
-        feat["ruled"] = False
+        feat["ruled"] = bool(sw.get("ruled", False))
     else:
         feat["loops"] = _designer_loops([q], size, min(free_tol, 0.01 * size), memo)
     if kind == "pipe":

@@ -844,3 +844,49 @@ def test_a_groove_beside_a_long_cylinder_does_not_pull_its_line():
     assert len(pts) == len(prof)
     for c in prof:
         assert np.hypot(*(pts - np.array(c, dtype=float)).T).min() < 1e-5, (c, pts.tolist())
+
+
+def _blob():
+    """A free-form lump (an ellipsoid 60 x 40 x 28 with bumps), as a scan of a sculpted part."""
+    m = trimesh.creation.icosphere(subdivisions=4)
+    v = np.asarray(m.vertices) * [30.0, 20.0, 14.0]
+    v = v * (1 + 0.12 * np.sin(v[:, :1] / 6.0) * np.cos(v[:, 1:2] / 7.0))
+    return v, np.asarray(m.faces)
+
+
+def test_a_free_form_part_is_one_ruled_loft_through_its_slices():
+    # stacked Pads along one direction (12 of them, IoU 0.94) give way to one loft through
+    # that direction's slices, which agrees better (0.98) and is one feature
+    v, f = _blob()
+    pads = composed(v, f, loft_stack=0)["bodies"][0]["features"]
+    assert len(pads) >= 4 and all(ft["type"] == "extrude" for ft in pads)
+    m = composed(v, f)
+    (body,) = m["bodies"]
+    (ft,) = body["features"]
+    assert ft["type"] == "loft" and ft["role"] == "add" and ft["name"] == "Loft body"
+    assert ft["ruled"] is True
+    assert body["iou"] > 0.97 > composed(v, f, loft_stack=0)["bodies"][0]["iou"]
+    n = np.asarray(ft["plane"]["normal"])
+    ts = [float(np.asarray(ft["plane"]["origin"]) @ n)]
+    for sec in ft["sections"]:
+        assert np.allclose(sec["plane"]["normal"], n)  # parallel slices
+        ts.append(float(np.asarray(sec["plane"]["origin"]) @ n))
+        (lp,) = sec["loops"]
+        assert len(lp["points2d"]) == len(ft["loops"][0]["points2d"])  # points correspond
+    assert 2 <= len(ts) <= 12 and np.all(np.diff(ts) > 0)
+    # the end sections moved out towards the mesh's ends (a cell at a time)
+    t = v @ n
+    assert ts[0] - t.min() < 0.1 * np.ptp(t) and t.max() - ts[-1] < 0.1 * np.ptp(t)
+    # the alternative without the loft stays for the builder (should OCC refuse it)
+    assert [x["type"] for x in body["alternative"]["features"]] == ["extrude"] * len(pads)
+
+
+def test_a_machined_stack_gets_no_loft():
+    # a square frustum's slices have four corners each: its Pads stay (a resampled loft would
+    # round the corners off differently in every section)
+    m = trimesh.creation.box((1, 1, 1))
+    v = np.asarray(m.vertices) + [0, 0, 0.5]
+    v = np.column_stack([v[:, :2] * (40 - 20 * v[:, 2:3]), 30 * v[:, 2]])
+    feats = composed(v, np.asarray(m.faces))["bodies"][0]["features"]
+    assert len(feats) >= 4
+    assert all(ft["type"] == "extrude" for ft in feats)

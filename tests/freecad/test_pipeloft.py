@@ -310,6 +310,24 @@ class TestLoft(Case):
         self.doc.recompute()
         self.assertNear(self.solid(out).Volume, frustum(30.0, 10.0, 5.0), 0.01, "taller")
 
+    def test_a_ruled_loft_is_straight_between_its_sections(self):
+        # circles r 10, 5, 10 at z 0, 20, 40 (the composition's loft through a free-form
+        # part's slices is ruled): two frustums exactly; smooth, the surface bulges past
+        # the middle section
+        ft = loft()
+        ft["sections"].append({"plane": {"origin": [0.0, 0.0, 40.0], "normal": [0, 0, 1.0],
+                                         "xdir": [1.0, 0.0, 0.0]}, "loops": [circle(10.0)]})
+        ft["ruled"] = True
+        for mode in ("body", "part"):
+            with self.subTest(mode=mode):
+                out = self.build([ft], mode=mode)
+                f = out["features"][0]
+                self.assertTrue(f["ok"], f)
+                self.assertTrue(f["object"].Ruled if mode == "body"
+                                else out["bodies"][0].Ruled)
+                self.assertNear(self.solid(out).Volume, 2 * frustum(20.0, 10.0, 5.0), 0.005,
+                                "two frustums")
+
     def test_part_mode(self):
         out = self.build([loft()], mode="part")
         self.assertTrue(out["features"][0]["ok"], out["features"])
