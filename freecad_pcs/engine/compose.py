@@ -2157,7 +2157,10 @@ def _fit_helix_circle(feat: dict, body) -> None:
     profile's size of its centre are fitted with a circle (``fit_circle_2d``) in the half-plane
     of distance from the axis and unwound height; when that fits them within
     :data:`HELIX_CIRCLE_RMS` of its radius, and better than the profile fits its own points,
-    the loop is that circle (the builder draws a circle with its Radius and centre)."""
+    the loop is that circle (the builder draws a circle with its Radius and centre). A wire
+    swept square to the helix is an ellipse in that half-plane, longer along the axis by
+    1 / cos of the lead angle: when an ellipse along the axes fits the vertices better, within
+    that ratio, the circle's radius is its extent from the axis, the wire's."""
     from freecad_pcs.engine.profiles import fit_circle_2d
     from freecad_pcs.engine.setcands import _plane as plane_frame
 
@@ -2183,15 +2186,33 @@ def _fit_helix_circle(feat: dict, body) -> None:
         near = np.hypot(rho - c_prof[0], hu - c_prof[1]) <= 1.5 * reach
         if int(near.sum()) < 12:
             continue
-        c, r, rms = fit_circle_2d(np.column_stack([rho[near], hu[near]]))
+        pts = np.column_stack([rho[near], hu[near]])
+        c, r, rms = fit_circle_2d(pts)
         if np.isfinite(rms) and (best is None or rms < best[2]):
-            best = (c, r, rms)
+            best = (c, r, rms, pts)
     if best is None:
         return
-    c, r, rms = best
+    c, r, rms, pts = best
     if not (rms <= HELIX_CIRCLE_RMS * r and rms < rms_prof
             and abs(r - r_prof) <= 0.1 * r_prof and np.linalg.norm(c - c_prof) <= 0.1 * r_prof):
         return
+    # a wire swept square to the helix (a spring made so) is, in the axial plane, an ellipse
+    # longer along the axis by 1 / cos of the helix's lead angle; its extent from the axis is
+    # the wire's radius (the circle fitted to it is between the two: 3.005 for a 3 mm wire)
+    e = pts - c
+    A = e ** 2
+    try:
+        (ia, ib), *_ = np.linalg.lstsq(A, np.ones(len(e)), rcond=None)
+    except np.linalg.LinAlgError:
+        ia = ib = -1.0
+    if ia > 0 and ib > 0:
+        a, b = 1.0 / np.sqrt(ia), 1.0 / np.sqrt(ib)
+        lead = np.hypot(1.0, pitch / (2 * np.pi * max(float(c[0]), 1e-300)))
+        res_e = np.sqrt((e[:, 0] / a) ** 2 + (e[:, 1] / b) ** 2) - 1.0
+        rms_e = float(np.sqrt(np.mean(res_e ** 2))) * a
+        if (rms_e < rms and a <= r <= b and b / a <= lead * (1 + 1e-3)
+                and np.isfinite(a) and np.isfinite(b)):
+            r, rms = float(a), rms_e
     t = np.linspace(0.0, 2 * np.pi, 64, endpoint=False)
     loops[0]["points2d"] = np.column_stack([c[0] + r * np.cos(t), c[1] + r * np.sin(t)]).tolist()
     loops[0]["primitive"] = {"type": "circle", "center2d": [float(c[0]), float(c[1])],

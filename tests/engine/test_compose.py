@@ -890,3 +890,32 @@ def test_a_machined_stack_gets_no_loft():
     feats = composed(v, np.asarray(m.faces))["bodies"][0]["features"]
     assert len(feats) >= 4
     assert all(ft["type"] == "extrude" for ft in feats)
+
+
+def test_a_wire_swept_square_to_its_helix_keeps_its_radius():
+    # a spring made as FreeCAD's partgen makes it: a 3 mm circle swept square to the helix
+    # (R 30, pitch 13). In the axial plane its section is an ellipse 3 x 3.007; the circle
+    # fitted to it was 3.0036. Its extent from the axis is the wire's radius
+    from types import SimpleNamespace
+
+    R, r, P = 30.0, 3.0, 13.0
+    th, ph = np.meshgrid(np.linspace(0.0, 6 * np.pi, 600),
+                         np.linspace(0, 2 * np.pi, 24, endpoint=False))
+    th, ph = th.ravel(), ph.ravel()
+    C = np.column_stack([R * np.cos(th), R * np.sin(th), P * th / (2 * np.pi)])
+    T = np.column_stack([-R * np.sin(th), R * np.cos(th), np.full_like(th, P / (2 * np.pi))])
+    T /= np.linalg.norm(T, axis=1, keepdims=True)
+    N = np.column_stack([np.cos(th), np.sin(th), np.zeros_like(th)])
+    v = C + r * np.cos(ph)[:, None] * N + r * np.sin(ph)[:, None] * np.cross(T, N)
+    t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    wob = 3.0 * (1 + 0.04 * np.sin(5 * t))
+    prof = np.column_stack([30.0 + wob * np.cos(t), wob * np.sin(t)])
+    feat = {"type": "helix", "pitch": P, "height": 39.0, "left_handed": False,
+            "plane": {"origin": [0.0, 0.0, 0.0], "normal": [0.0, -1.0, 0.0],
+                      "xdir": [1.0, 0.0, 0.0]},
+            "loops": [{"points2d": prof.tolist(), "primitive": None}]}
+    compose._fit_helix_circle(feat, SimpleNamespace(v=v))
+    prim = feat["loops"][0]["primitive"]
+    assert prim["radius"] == pytest.approx(3.0, abs=5e-5)
+    compose.snap_features([feat], 70.0)
+    assert prim["radius"] == 3.0 and prim["center2d"][0] == 30.0
