@@ -9,7 +9,9 @@ positions, counts or chamfers) is looked up among the model's values: Pad / Pock
 circle diameters, rectangle width / height, segment lengths, arc radii, each loop's overall
 width and height, a hexagon's across-flats, a revolve profile's radii and heights, a
 Revolution's angle, the distance of a revolved or helical circle's centre from its axis (an
-elbow's bend radius, a spring's coil radius: the sketch's ``CenterX``). Prints how
+elbow's bend radius, a spring's coil radius: the sketch's ``CenterX``), a loft's sections'
+overall widths and heights and the distance between its end sections' planes (a wing's
+span, where they are parallel). Prints how
 many are within 0.5 % and how many equal the round value (after design-intent snapping).
 
 ``--engine`` runs the whole engine (sections and sets first, as ``reconstruct`` does) instead
@@ -84,6 +86,17 @@ def model_values(model) -> tuple[np.ndarray, np.ndarray]:
                     # the circle's centre from the axis (the sketch's V axis): an elbow's bend
                     # radius, a spring's coil radius (the sketch's CenterX distance)
                     vals.append(abs(float(p["center2d"][0])))
+            if ft["type"] == "loft":
+                # each further section's overall width and height, and the distance between
+                # the first and last sections' planes where they are parallel (a wing's span)
+                for sec in ft.get("sections") or []:
+                    for lp in sec["loops"]:
+                        vals += list(np.ptp(np.array(lp["points2d"]), axis=0))
+                secs = [ft["plane"]] + [sec["plane"] for sec in ft.get("sections") or []]
+                n0, n1 = np.asarray(secs[0]["normal"]), np.asarray(secs[-1]["normal"])
+                if len(secs) > 1 and abs(float(n0 @ n1)) > 1 - 1e-9:
+                    vals.append(abs(float((np.asarray(secs[-1]["origin"])
+                                           - np.asarray(secs[0]["origin"])) @ n0)))
             if ft["type"] == "helix":
                 vals += [ft["pitch"], ft["height"]]
             if ft["type"] == "revolve":

@@ -505,8 +505,9 @@ class _Direction:
         a step in), their starts matched (:func:`setcands.loft_tube`), through fewer of them
         where the grid sees no difference (:data:`setcands.THIN_LOSS`), the end sections
         moved out straight to the mesh's ends (:meth:`_loft_inside`). None when a slice is
-        not one loop (a part with holes or branches along it is its Pads and Pockets) or
-        the loft cannot be made."""
+        not one loop (a part with holes or branches along it is its Pads and Pockets), has
+        machined corners (:func:`_corners`), when half the neighbouring slices or more are
+        the same region (a stack of prisms), or when the loft cannot be made."""
         from freecad_pcs.engine import profiles as pf
         from freecad_pcs.engine.setcands import (LOFT_POINTS, MIN_POINTS, THIN_LOSS,
                                                  loft_tube, self_intersects)
@@ -516,19 +517,26 @@ class _Direction:
         if k < 2:
             return None
         ext = self.tmax - self.tmin
-        profs = []
+        profs, rasters, corners = [], [], []
         for t in self.tmin + ext * (0.5 + np.arange(k)) / k:
-            loops, _ = self.slice_at(float(t))
+            loops, ras = self.slice_at(float(t))
+            rasters.append(ras)
             if len(loops) != 1 or len(loops[0]) < 4:
                 return None
             q = pf.resample_closed(np.asarray(loops[0], dtype=float), 64)
-            if _corners(q) > 1:
-                # a machined outline (corners a resampled loft would round off differently
-                # in every section: a wavy side, the fandisk's) is its Pads
-                return None
+            corners.append(_corners(q))
             profs.append({"closed": True, "points2d": q.tolist(),
                           "plane": {"origin": (float(t) * self.d).tolist(),
                                     "normal": self.d.tolist(), "xdir": self.e1.tolist()}})
+        if float(np.median(corners)) > LOFT_MAX_CORNERS:
+            # a machined outline (corners a resampled loft would round off differently in
+            # every section: a wavy side, the fandisk's) is its Pads
+            return None
+        # a stack of prisms (the slices alike within a step, jumps between: a cam stack, a
+        # stepped plate) is its Pads: most neighbouring slices must differ
+        same = sum(rasters[i].iou(rasters[i + 1]) >= params.same_region for i in range(k - 1))
+        if same >= (k - 1) / 2:
+            return None
         cell = float(np.min(body.grid.step))
         best = None
         try:
@@ -1498,18 +1506,25 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
             "params": params.as_dict(), "seconds": time.perf_counter() - t_start}
 
 
-#: A slice resampled to 64 points that turns by this much (degrees) at more than one point is
-#: a machined outline, not a free-form one (busted's slices: 0-1 such points; the fandisk's
-#: 1-11), and gets no loft (:meth:`_Direction.loft_candidate`).
+#: A slice resampled to 64 points turns by this much (degrees) over two neighbouring points
+#: at a corner (:func:`_corners`); slices with more than :data:`LOFT_MAX_CORNERS` corners
+#: (the median over a loft's slices) are a machined outline, not a free-form one (busted's
+#: slices: median 1, at most 3; the fandisk's: medians 5-11; a rectangle 4), and get no loft
+#: (:meth:`_Direction.loft_candidate`).
 LOFT_CORNER_DEG = 60.0
+LOFT_MAX_CORNERS = 2
 
 
 def _corners(q) -> int:
-    """Points of a closed polygon where it turns by :data:`LOFT_CORNER_DEG` or more."""
+    """Corners of a closed polygon: where it turns by :data:`LOFT_CORNER_DEG` or more over two
+    consecutive points (a corner between two samples turns half at each), counted once."""
     a = q - np.roll(q, 1, axis=0)
     b = np.roll(q, -1, axis=0) - q
-    ang = np.abs(np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], np.einsum("ij,ij->i", a, b)))
-    return int(np.count_nonzero(ang >= np.radians(LOFT_CORNER_DEG)))
+    ang = np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], np.einsum("ij,ij->i", a, b))
+    two = np.abs(ang + np.roll(ang, -1))
+    peak = (two >= np.radians(LOFT_CORNER_DEG)) & (two >= np.roll(two, 1)) & (
+        two > np.roll(two, -1))
+    return int(np.count_nonzero(peak))
 
 
 def _stack_lofts(bi, seq, cands, dirs, dir_objs, params, cache) -> list:
@@ -1749,6 +1764,7 @@ def _set_feature(c, it, k, body, free_tol, memo) -> dict:
                              "loops": [_smooth_loop(s["loop2d"], corner)]}
                             for s in sw["sections"]]
         feat["ruled"] = bool(sw.get("ruled", False))
+        _fit_loft_caps(feat, body)
     else:
         feat["loops"] = _designer_loops([q], size, min(free_tol, 0.01 * size), memo)
     if kind == "pipe":
@@ -1757,7 +1773,6 @@ def _set_feature(c, it, k, body, free_tol, memo) -> dict:
     elif kind == "revolve":
         feat["angle"] = float(sw["angle"])
         _fit_revolved_circle(feat, body)
-        _fit_revolved_lines(feat, body)
     elif kind == "helix":
         feat.update(pitch=float(sw["pitch"]), height=float(sw["height"]),
                     left_handed=bool(sw["left_handed"]))
@@ -1765,6 +1780,116 @@ def _set_feature(c, it, k, body, free_tol, memo) -> dict:
     feat["gain"] = float(it["gain"])
     feat["source"] = c.source
     return feat
+
+
+#: A loft's end section moves onto a flat cap of the mesh (:func:`_fit_loft_caps`) whose
+#: normal is within this (degrees) of the loft's axis there.
+LOFT_CAP_DEG = 15.0
+
+
+def _fit_loft_caps(feat: dict, body) -> None:
+    """A loft's first and last sections moved onto the mesh's flat end faces, in place.
+
+    A loft set's sections lie square to its path (a wing's, tilted with its sweep: 2.6
+    degrees) and stop short of the part's ends, so the loft is grown straight there and its
+    end section is the set's, a millimetre inside and tilted. Where the mesh has a flat cap
+    beyond an end section (facets facing out along the loft's axis within
+    :data:`LOFT_CAP_DEG`, at one offset, within the section's reach and up to a quarter of the
+    loft's length beyond it, their area at least 30 % of the section's), that section is the
+    cap's: its plane the facets' (area-weighted normal and centre), its loop the mesh's slice
+    just inside it (a thousandth of the part's size), resampled to as many points as the
+    section had, turning the same way and started where it matches the section it replaces
+    (at its sharpest point for a section with a corner). A loft through such caps is the
+    designer's (a wing lofted from its root face to its tip face)."""
+    from freecad_pcs.engine import profiles as pf
+    from freecad_pcs.engine.setcands import _plane as plane_frame
+    from freecad_pcs.engine.setcands import _sharpest
+
+    secs = [feat] + list(feat.get("sections") or [])
+    if len(secs) < 2 or any(len(sc.get("loops") or []) != 1 for sc in secs):
+        return
+    if any(sc["loops"][0].get("smooth") not in (True, "corner") for sc in secs):
+        return
+    frames = [plane_frame(sc) for sc in secs]
+    qs = [np.asarray(sc["loops"][0]["points2d"], dtype=float) for sc in secs]
+    cents = [o + q.mean(axis=0) @ np.stack([x, y]) for (o, x, y, _), q in zip(frames, qs)]
+    axis = cents[-1] - cents[0]
+    length = float(np.linalg.norm(axis))
+    if not length > 0:
+        return
+    axis = axis / length
+    fn, fc, fa = (np.asarray(a, dtype=float) for a in (body.fn, body.fc, body.fa))
+    tri = np.asarray(body.v, dtype=float)[np.asarray(body.f)]
+    vol = float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum())
+    facing = 1.0 if vol > 0 else -1.0
+    size = float(np.linalg.norm(np.ptp(np.asarray(body.v), axis=0)))
+    for end in (0, len(secs) - 1):
+        out = -axis if end == 0 else axis
+        (o, x, _, n), q = frames[end], qs[end]
+        c = cents[end]
+        reach = 1.2 * 0.5 * float(np.ptp(q, axis=0).max())
+        rel = fc - c
+        ahead = rel @ out
+        lateral = np.linalg.norm(rel - np.outer(ahead, out), axis=1)
+        cand = ((facing * (fn @ out) >= np.cos(np.radians(LOFT_CAP_DEG)))
+                & (ahead >= -1e-3 * size) & (ahead <= 0.25 * length) & (lateral <= reach))
+        if not cand.any():
+            continue
+        # the flat cap: the candidates in one plane (their mean normal, at the area-weighted
+        # median offset along it; the cap may lean from the axis, so not the offset along it)
+        i = np.flatnonzero(cand)
+        nref = (facing * fn[i] * fa[i][:, None]).sum(axis=0)
+        nref = nref / np.linalg.norm(nref)
+        off = fc[i] @ nref
+        mid = _weighted_median(off, fa[i])
+        cap = i[(np.abs(off - mid) <= 1e-3 * size)
+                & (facing * (fn[i] @ nref) >= np.cos(np.radians(1.0)))]
+        area = float(fa[cap].sum())
+        if area < 0.3 * abs(loop_area(q)):
+            continue
+        cn = (facing * fn[cap] * fa[cap][:, None]).sum(axis=0)
+        cn = cn / np.linalg.norm(cn)
+        cp = (fc[cap] * fa[cap][:, None]).sum(axis=0) / area
+        if float(cn @ out) < np.cos(np.radians(LOFT_CAP_DEG)):
+            continue
+        nn = cn if cn @ n > 0 else -cn
+        x2 = x - (x @ nn) * nn
+        if not np.linalg.norm(x2) > 1e-9:
+            continue
+        x2 = x2 / np.linalg.norm(x2)
+        y2 = np.cross(nn, x2)
+        origin = o + ((cp - o) @ nn) * nn  # the section's origin moved onto the cap's plane
+        loops3, _ = body.slicer.loops(cp - 1e-3 * size * cn, cn)
+        best = None
+        for lp in loops3:
+            uv = np.stack([(lp - origin) @ x2, (lp - origin) @ y2], axis=1)
+            if len(uv) < 4:
+                continue
+            dist = float(np.linalg.norm(uv.mean(axis=0) - (c - origin) @ np.stack([x2, y2]).T))
+            if best is None or dist < best[0]:
+                best = (dist, uv)
+        if best is None or best[0] > 0.5 * reach:
+            continue
+        uv = best[1]
+        if np.sign(loop_area(uv)) != np.sign(loop_area(q)):
+            uv = uv[::-1]
+        if secs[end]["loops"][0].get("smooth") == "corner":
+            # from its sharpest point, as the section it replaces starts (the B-spline's
+            # corner there)
+            uv = np.roll(uv, -_sharpest(uv)[0], axis=0)
+            r = pf.resample_closed(uv, len(q))
+        else:
+            r = pf.resample_closed(uv, len(q))
+            a0, b0 = q - q.mean(axis=0), r - r.mean(axis=0)
+            shift = int(np.argmax([np.einsum("ij,ij->", a0, np.roll(b0, -k, axis=0))
+                                   for k in range(len(r))]))
+            r = np.roll(r, -shift, axis=0)
+        if abs(loop_area(r)) < 0.5 * abs(loop_area(q)) or abs(loop_area(r)) > 2 * abs(
+                loop_area(q)) or self_intersects(r):
+            continue
+        sc = secs[end]
+        sc["plane"] = {"origin": origin.tolist(), "normal": nn.tolist(), "xdir": x2.tolist()}
+        sc["loops"][0]["points2d"] = r.tolist()
 
 
 #: A revolve's angle (degrees) snaps to a round value within this (see snap_features).
@@ -1958,6 +2083,8 @@ def _fit_revolved_lines(feat: dict, body) -> None:
     tri = np.asarray(body.v, dtype=float)[faces]
     vol = float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum()) / 6.0
     facing = 1.0 if vol > 0 else -1.0
+    if feat.get("role") == "cut":
+        facing = -facing  # a Groove's profile is the void: its edges face into it
 
     def med_res(q, w, line):
         c, tt = line
@@ -2012,6 +2139,7 @@ def _fit_revolved_lines(feat: dict, body) -> None:
         # per segment: its line (point, direction), refitted or as drawn, and the vertices
         # that refitted it; None for an arc
         lines, data = [], []
+        tried = set()  # lines with facets along them (the axis has none)
         for i, sg in enumerate(segs):
             lines.append(None)
             data.append(None)
@@ -2034,6 +2162,7 @@ def _fit_revolved_lines(feat: dict, body) -> None:
             fi = np.flatnonzero(sel)
             if len(fi) < 2:
                 continue
+            tried.add(i)
             # the facets' vertices, each weighted by a third of its facet's area (a long
             # facet of a cylinder outweighs a groove's few beside it)
             vi, inv = np.unique(faces[fi].ravel(), return_inverse=True)
@@ -2060,7 +2189,7 @@ def _fit_revolved_lines(feat: dict, body) -> None:
                 if g is h or data[g[0]] is None or data[h[0]] is None:
                     continue
                 t1, t2 = lines[g[0]][1], lines[h[0]][1]
-                if abs(float(t1 @ t2)) < np.cos(np.radians(1.0)):
+                if float(t1 @ t2) < np.cos(np.radians(1.0)):
                     continue
                 q = np.concatenate([data[g[0]][0], data[h[0]][0]])
                 w = np.concatenate([data[g[0]][1], data[h[0]][1]])
@@ -2087,8 +2216,11 @@ def _fit_revolved_lines(feat: dict, body) -> None:
                 continue
             (p1, d1), (p2, d2) = la, lb
             det = -d1[0] * d2[1] + d1[1] * d2[0]
-            if abs(det) < 1e-9:
-                corners.append(p2 + ((old - p2) @ d2) * d2)
+            if abs(det) < np.sin(np.radians(2.0)):
+                # (nearly) one line: a piece that was not refitted beside one that was meets
+                # it far away; the corner stays where it was drawn, moved onto the refitted one
+                ref = lb if data[g[0]] is not None else la
+                corners.append(ref[0] + ((old - ref[0]) @ ref[1]) * ref[1])
             else:
                 rhs = p2 - p1
                 u = (-rhs[0] * d2[1] + rhs[1] * d2[0]) / det
@@ -2105,6 +2237,18 @@ def _fit_revolved_lines(feat: dict, body) -> None:
         if (_area2(pts) * _area2(all_pts) <= 0
                 or np.min(np.linalg.norm(pts - np.roll(pts, -1, axis=0), axis=1))
                 <= 1e-6 * float(np.ptp(all_pts, axis=0).max())):
+            continue
+        # every line still runs the way it was drawn, and the outline does not cross itself
+        flipped = False
+        for gi, g in enumerate(groups):
+            if segs[g[0]].get("type") != "line":
+                continue
+            drawn = (np.asarray(segs[g[-1]]["end"], dtype=float)
+                     - np.asarray(segs[g[0]]["start"], dtype=float))
+            if float((pts[(gi + 1) % len(groups)] - pts[gi]) @ drawn) <= 0:
+                flipped = True
+        if flipped or (all(segs[g[0]].get("type") == "line" for g in groups)
+                       and self_intersects(pts)):
             continue
         # a corner on the axis stays on it (the profile of a solid of revolution)
         pts[np.abs(old_pts[:, 0]) <= 1e-12, 0] = 0.0
@@ -2132,7 +2276,11 @@ def _fit_revolved_lines(feat: dict, body) -> None:
                 r, _ = on_line(*data[g[0]], lines[g[0]])
                 resid.append(r[np.abs(r) <= 0.25 * band])
         resid = np.concatenate(resid) if resid else np.zeros(0)
-        if len(resid):
+        every = all(data[g[0]] is not None for g in groups
+                    if segs[g[0]].get("type") == "line" and any(j in tried for j in g))
+        if len(resid) and every:
+            # only when every line along facets is the vertices' (a line left as drawn keeps
+            # the loop's own uncertainty for the snap; the axis has no facets)
             prim["fit_error"] = float(np.sqrt(np.mean(resid ** 2)))
         if all(sg.get("type") == "line" for sg in new):
             lp["points2d"] = pts.tolist()

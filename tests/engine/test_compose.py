@@ -835,15 +835,56 @@ def test_a_revolve_profile_refit_on_a_noisy_scan_moves_towards_the_surface():
     assert 0.02 < lp["primitive"]["fit_error"] < 0.08  # the noise, not the chords
 
 
+def _groove_fit(prof, drawn, n=48, mesh=None, role="add"):
+    """``_fit_revolved_lines`` on the turned mesh of ``prof`` with the profile ``drawn``."""
+    from freecad_pcs.engine.segment import segment_loop
+
+    v, f = compose.prepare_for_compose(*(_revolved(prof, n) if mesh is None else mesh))
+    p = compose.ComposeParams()
+    body = compose._Body(v, f, compose.group_bodies(v, f, compose.face_components(f, len(v)),
+                                                    p.min_body_share)[0], p)
+    pts = np.array(drawn, dtype=float)
+    segs = [{"type": "line", "start": pts[i].tolist(), "end": pts[(i + 1) % len(pts)].tolist(),
+             "tangent": False} for i in range(len(pts))]
+    assert segment_loop(pts) is not None  # a polygon the engine would draw
+    feat = {"type": "revolve", "role": role, "angle": 360.0,
+            "plane": {"origin": [0.0, 0.0, 0.0], "normal": [0.0, -1.0, 0.0],
+                      "xdir": [1.0, 0.0, 0.0]},
+            "loops": [{"points2d": pts.tolist(),
+                       "primitive": {"type": "polygon", "segments": segs, "name": "polygon",
+                                     "fit_error": 0.1}}]}
+    compose._fit_revolved_lines(feat, body)
+    return np.array([sg["start"] for sg in feat["loops"][0]["primitive"]["segments"]])
+
+
 def test_a_groove_beside_a_long_cylinder_does_not_pull_its_line():
-    # a 40 mm shaft with a 1 mm deep, 1.5 mm wide groove: the cylinder's line takes the
-    # vertices of the facets along it weighted by area, and its long facets outweigh the
-    # groove's within the band (an unweighted median put the cylinder at the groove's 19)
+    # a 40 mm shaft with a 1 mm deep, 1.5 mm wide groove, its profile drawn 0.3 inside (a
+    # chord mesh's): the cylinder's line takes the vertices of the facets along it weighted
+    # by area, and its long facets outweigh the groove's within the band (a plain median
+    # over the vertices put the cylinder at the groove's 19)
     prof = [[0, 0], [20, 0], [20, 14], [19, 14], [19, 15.5], [20, 15.5], [20, 105], [0, 105]]
-    pts, _ = _revolve_corners(composed(*_revolved(prof, 48)))
+    drawn = [[0, 0], [19.7, 0], [19.7, 14], [18.7, 14], [18.7, 15.5], [19.7, 15.5],
+             [19.7, 105], [0, 105]]
+    pts = _groove_fit(prof, drawn)
     assert len(pts) == len(prof)
     for c in prof:
         assert np.hypot(*(pts - np.array(c, dtype=float)).T).min() < 1e-5, (c, pts.tolist())
+
+
+def test_a_revolve_fit_that_would_turn_an_edge_over_is_refused():
+    # a step whose drawn corner is cut by a short chord 0.4 inside the surface: the fitted
+    # lines meet beyond the chord's ends, which would run backwards (a bow-tie); the
+    # profile stays as drawn
+    prof = [[0, 0], [20, 0], [20, 50], [30, 50], [30, 100], [0, 100]]
+    drawn = [[0, 0.4], [19.6, 0.4], [19.6, 49.9], [19.9, 50.2], [29.6, 50.2], [29.6, 99.6],
+             [0, 99.6]]
+    pts = _groove_fit(prof, drawn, n=64)
+    from freecad_pcs.engine.slices import self_intersects
+
+    assert not self_intersects(pts)
+    d = np.diff(np.vstack([pts, pts[:1]]), axis=0)
+    dd = np.diff(np.vstack([drawn, drawn[:1]]), axis=0)
+    assert np.all(np.einsum("ij,ij->i", d, dd) > 0)  # every edge runs the way it was drawn
 
 
 def _blob():
@@ -919,3 +960,73 @@ def test_a_wire_swept_square_to_its_helix_keeps_its_radius():
     assert prim["radius"] == pytest.approx(3.0, abs=5e-5)
     compose.snap_features([feat], 70.0)
     assert prim["radius"] == 3.0 and prim["center2d"][0] == 30.0
+
+
+def test_a_lofts_end_sections_move_onto_the_flat_caps():
+    # an elliptic wing (chord 55, thickness 6.6 at z = 0; 0.7 of it at z = 75, moved back 3):
+    # its loft set's sections lie square to the tilted path and stop short (z 1.1 and 74,
+    # tilted 2.6 degrees); on the caps they are the root and tip faces: z = 0 and z = 75 in
+    # the world's planes, the chords 55 and 38.5
+    from types import SimpleNamespace
+
+    from freecad_pcs.engine.slices import MeshSlicer
+
+    n = 96
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    root = np.column_stack([27.5 * np.cos(t), 3.3 * np.sin(t), np.zeros(n)])
+    tip = np.column_stack([3.0 + 0.7 * 27.5 * np.cos(t), 0.7 * 3.3 * np.sin(t), np.full(n, 75.0)])
+    v = np.vstack([root, tip, [[0.0, 0.0, 0.0], [3.0, 0.0, 75.0]]])
+    k = np.arange(n)
+    k1 = (k + 1) % n
+    f = np.vstack([np.column_stack([k, k1, n + k1]), np.column_stack([k, n + k1, n + k]),
+                   np.column_stack([np.full(n, 2 * n), k1, k]),
+                   np.column_stack([np.full(n, 2 * n + 1), n + k, n + k1])])
+    m = trimesh.Trimesh(v, f, process=False)
+    assert m.is_volume
+    tri = v[f]
+    cr = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    body = SimpleNamespace(v=v, f=f, fa=0.5 * np.linalg.norm(cr, axis=1),
+                           fn=cr / np.linalg.norm(cr, axis=1, keepdims=True),
+                           fc=tri.mean(axis=1), slicer=MeshSlicer(v, f))
+    tilt = np.radians(2.6)
+    nrm = [np.sin(tilt), 0.0, np.cos(tilt)]
+    xd = [np.cos(tilt), 0.0, -np.sin(tilt)]
+
+    def section(z, s, dx):
+        q = np.column_stack([dx + s * 27.4 * np.cos(t[::3]), s * 3.25 * np.sin(t[::3])])
+        return {"plane": {"origin": [0.0, 0.0, z], "normal": nrm, "xdir": xd},
+                "loops": [{"points2d": q.tolist(), "primitive": None, "smooth": "corner"}]}
+
+    s0 = section(1.1, 0.99, 0.0)
+    feat = {"type": "loft", "role": "add", "plane": s0["plane"], "loops": s0["loops"],
+            "sections": [section(74.0, 0.71, 3.0)], "ruled": False}
+    compose._fit_loft_caps(feat, body)
+    secs = [feat] + feat["sections"]
+    for sc, z, chord in zip(secs, (0.0, 75.0), (55.0, 38.5)):
+        assert np.allclose(sc["plane"]["normal"], [0.0, 0.0, 1.0], atol=1e-9)
+        assert sc["plane"]["origin"][2] == pytest.approx(z, abs=1e-9)
+        q = np.array(sc["loops"][0]["points2d"])
+        assert len(q) == 32
+        assert np.ptp(q[:, 0]) == pytest.approx(chord, rel=2e-3)
+        assert abs(q[0, 1]) < 1e-6  # from the sharp end, as the section it replaced
+    # without a flat cap (an open end) the sections stay
+    keep = f[:2 * n]
+    body2 = SimpleNamespace(v=v, f=keep, fa=body.fa[:2 * n], fn=body.fn[:2 * n],
+                            fc=body.fc[:2 * n], slicer=MeshSlicer(v, keep))
+    s0 = section(1.1, 0.99, 0.0)
+    feat2 = {"type": "loft", "role": "add", "plane": s0["plane"], "loops": s0["loops"],
+             "sections": [section(74.0, 0.71, 3.0)], "ruled": False}
+    compose._fit_loft_caps(feat2, body2)
+    assert feat2["plane"]["origin"] == [0.0, 0.0, 1.1]
+
+
+def test_a_grooves_profile_is_fitted_to_the_faces_of_its_void():
+    # a Groove's profile is the void: a 1 mm wall's bore (r 20) drawn 0.3 inside; its line
+    # takes the bore's facets (facing into the void), not the outside's a band away (r 21)
+    outer = mf.Manifold.revolve(mf.CrossSection([[[0, 0], [21, 0], [21, 60], [0, 60]]]), 48)
+    bore = mf.Manifold.revolve(mf.CrossSection([[[0, 5], [20, 5], [20, 70], [0, 70]]]), 48)
+    mesh = arrays((outer - bore).rotate([0, 0, 360.0 * 0.5 / 48]))
+    drawn = [[0, 5.3], [19.7, 5.3], [19.7, 70], [0, 70]]
+    pts = _groove_fit(None, drawn, mesh=mesh, role="cut")
+    assert np.allclose(np.sort(np.unique(np.round(pts[:, 0], 6))), [0.0, 20.0])
+    assert np.isclose(pts[:, 1].min(), 5.0)
