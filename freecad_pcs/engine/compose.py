@@ -275,7 +275,7 @@ def _canonical_sign(d):
 
 @dataclass
 class Candidate:
-    kind: str  # "extrude" | "revolve"
+    kind: str  # "extrude" | "revolve" | "set" (a set's solid or a stack's loft: ``sweep``)
     role: str  # "add" | "cut"
     what: str  # "layer" | "outline" | "hole" | "revolution"
     direction: int  # index into the direction list
@@ -509,8 +509,7 @@ class _Direction:
         machined corners (:func:`_corners`), when half the neighbouring slices or more are
         the same region (a stack of prisms), or when the loft cannot be made."""
         from freecad_pcs.engine import profiles as pf
-        from freecad_pcs.engine.setcands import (LOFT_POINTS, MIN_POINTS, THIN_LOSS,
-                                                 loft_tube, self_intersects)
+        from freecad_pcs.engine.setcands import MIN_POINTS, THIN_LOSS, loft_loops, loft_tube
 
         body = self.body
         k = int(params.loft_sections)
@@ -549,11 +548,9 @@ class _Direction:
                     secs = [(float(np.asarray(pl["origin"]) @ self.d), np.asarray(q))
                             for pl, q in tube.sections]
                     idx, secs = self._loft_inside(secs, cell)
-                    occ = body.occ
-                    ins = np.zeros(len(occ), dtype=bool)
+                    ins = np.zeros(len(body.occ), dtype=bool)
                     ins[idx] = True
-                    union = np.count_nonzero(ins | occ)
-                    iou = np.count_nonzero(ins & occ) / union if union else 0.0
+                    iou = occupancy.iou(ins, body.occ)
                     if best is None or iou >= best[0] - THIN_LOSS:
                         best = (iou, secs, idx, tube.corner)
         except (ValueError, FloatingPointError, np.linalg.LinAlgError):
@@ -561,13 +558,8 @@ class _Direction:
         if best is None or len(best[2]) < MIN_POINTS:
             return None
         _, secs, idx, corner = best
-        for n_pts in (LOFT_POINTS, LOFT_POINTS // 2):
-            # resampled from the matched start: the sections' points correspond; fewer where
-            # a noisy section would cross itself
-            loops = [pf.resample_closed(q, n_pts) for _, q in secs]
-            if not any(self_intersects(q) for q in loops):
-                break
-        else:
+        loops = loft_loops([q for _, q in secs])
+        if loops is None:
             return None
         planes = [{"origin": (t * self.d).tolist(), "normal": self.d.tolist(),
                    "xdir": self.e1.tolist()} for t, _ in secs]
@@ -1456,7 +1448,7 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
             # its slices: the better by agreement less the cost of its features
             own += lofts
             got = select_features(cands + own, body.occ, params, costs[bi])
-            if got[1] - costs[bi] * len(got[0]) > score - costs[bi] * len(seq):
+            if _net(got, costs[bi]) > _net((seq, score), costs[bi]):
                 seq, score, state = got
         alt = None
         if own and any(cands_k >= len(cands) for cands_k, _, _ in seq):
@@ -1466,7 +1458,7 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
             # kept as the body's alternative, for the builder should OCC refuse a sweep (a
             # noisy scan's loft through crossing sections)
             alt = select_features(cands, body.occ, params, costs[bi])
-            if alt[1] - costs[bi] * len(alt[0]) > score - costs[bi] * len(seq):
+            if _net(alt, costs[bi]) > _net((seq, score), costs[bi]):
                 seq, score, state = alt
                 alt = None
         cands += own
@@ -1518,13 +1510,18 @@ LOFT_MAX_CORNERS = 2
 def _corners(q) -> int:
     """Corners of a closed polygon: where it turns by :data:`LOFT_CORNER_DEG` or more over two
     consecutive points (a corner between two samples turns half at each), counted once."""
-    a = q - np.roll(q, 1, axis=0)
-    b = np.roll(q, -1, axis=0) - q
-    ang = np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], np.einsum("ij,ij->i", a, b))
+    from freecad_pcs.engine.setcands import turns
+
+    ang = turns(q)
     two = np.abs(ang + np.roll(ang, -1))
     peak = (two >= np.radians(LOFT_CORNER_DEG)) & (two >= np.roll(two, 1)) & (
         two > np.roll(two, -1))
     return int(np.count_nonzero(peak))
+
+
+def _net(selection, cost: float) -> float:
+    """A selection's agreement less the cost of its features (``(seq, IoU, ...)``)."""
+    return float(selection[1]) - cost * len(selection[0])
 
 
 def _stack_lofts(bi, seq, cands, dirs, dir_objs, params, cache) -> list:
@@ -1787,6 +1784,14 @@ def _set_feature(c, it, k, body, free_tol, memo) -> dict:
 LOFT_CAP_DEG = 15.0
 
 
+def _facing(body) -> float:
+    """+1 when the body's face normals point out of it (its signed volume is positive), -1
+    when they point in."""
+    tri = np.asarray(body.v, dtype=float)[np.asarray(body.f)]
+    vol = float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum())
+    return 1.0 if vol > 0 else -1.0
+
+
 def _fit_loft_caps(feat: dict, body) -> None:
     """A loft's first and last sections moved onto the mesh's flat end faces, in place.
 
@@ -1798,12 +1803,12 @@ def _fit_loft_caps(feat: dict, body) -> None:
     loft's length beyond it, their area at least 30 % of the section's), that section is the
     cap's: its plane the facets' (area-weighted normal and centre), its loop the mesh's slice
     just inside it (a thousandth of the part's size), resampled to as many points as the
-    section had, turning the same way and started where it matches the section it replaces
-    (at its sharpest point for a section with a corner). A loft through such caps is the
+    section had (from its sharpest point for a section with a corner), turning the same way
+    and started where it matches the section it replaces. A loft through such caps is the
     designer's (a wing lofted from its root face to its tip face)."""
     from freecad_pcs.engine import profiles as pf
     from freecad_pcs.engine.setcands import _plane as plane_frame
-    from freecad_pcs.engine.setcands import _sharpest
+    from freecad_pcs.engine.setcands import _sharpest, matched_shift
 
     secs = [feat] + list(feat.get("sections") or [])
     if len(secs) < 2 or any(len(sc.get("loops") or []) != 1 for sc in secs):
@@ -1819,9 +1824,7 @@ def _fit_loft_caps(feat: dict, body) -> None:
         return
     axis = axis / length
     fn, fc, fa = (np.asarray(a, dtype=float) for a in (body.fn, body.fc, body.fa))
-    tri = np.asarray(body.v, dtype=float)[np.asarray(body.f)]
-    vol = float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum())
-    facing = 1.0 if vol > 0 else -1.0
+    facing = _facing(body)
     size = float(np.linalg.norm(np.ptp(np.asarray(body.v), axis=0)))
     for end in (0, len(secs) - 1):
         out = -axis if end == 0 else axis
@@ -1874,16 +1877,12 @@ def _fit_loft_caps(feat: dict, body) -> None:
         if np.sign(loop_area(uv)) != np.sign(loop_area(q)):
             uv = uv[::-1]
         if secs[end]["loops"][0].get("smooth") == "corner":
-            # from its sharpest point, as the section it replaces starts (the B-spline's
-            # corner there)
+            # resampled from its sharpest point (the B-spline's corner there)
             uv = np.roll(uv, -_sharpest(uv)[0], axis=0)
-            r = pf.resample_closed(uv, len(q))
-        else:
-            r = pf.resample_closed(uv, len(q))
-            a0, b0 = q - q.mean(axis=0), r - r.mean(axis=0)
-            shift = int(np.argmax([np.einsum("ij,ij->", a0, np.roll(b0, -k, axis=0))
-                                   for k in range(len(r))]))
-            r = np.roll(r, -shift, axis=0)
+        r = pf.resample_closed(uv, len(q))
+        # started where it matches the section it replaces (an ellipse's two ends are as
+        # sharp: starting at the other one twisted the loft inside out)
+        r = np.roll(r, -matched_shift(q, r), axis=0)
         if abs(loop_area(r)) < 0.5 * abs(loop_area(q)) or abs(loop_area(r)) > 2 * abs(
                 loop_area(q)) or self_intersects(r):
             continue
@@ -2045,17 +2044,21 @@ def _fit_revolved_lines(feat: dict, body) -> None:
     of a turned surface sit inside it (a flange's 28 mm bore came back 27.82, a 110 mm rim
     109.65), and a cone's edge comes as a few lines with kinks. A CAD export's vertices lie on
     the surface itself. For each line of the profile the facets along it (centre within
-    :data:`REVOLVE_LINE_BAND` grid cells, normal within :data:`REVOLVE_LINE_DEG` of the line's)
-    give their vertices as (distance from the axis, height along it), each weighted by a third
-    of its facet's area; a line within :data:`REVOLVE_AXIS_DEG` of the sketch's u or v axis
-    takes that direction and the vertices' weighted median offset, any other is fitted by
-    weighted total least squares (trimmed once). A fit is taken when it moves the line by at
-    most the band and half the facets' area lies within a tenth of the band of it (one
+    :data:`REVOLVE_LINE_BAND` grid cells, normal within :data:`REVOLVE_LINE_DEG` of the line's
+    and facing the line's side: out of the material, into the void for a Groove) give their
+    vertices as (distance from the axis, height along it), each weighted by a third of the
+    area of its facets; a line within :data:`REVOLVE_AXIS_DEG` of the sketch's u or v axis
+    takes that direction and the vertices' weighted median offset (within four times that,
+    when the axis fits about as well as a free line), any other is fitted by weighted total
+    least squares (weights clipped, trimmed once). A fit is taken when it moves the line by
+    at most the band and half the facets' area lies within a tenth of the band of it (one
     surface, not two). Consecutive lines that come out as one line (a cone's pieces) become
-    one. Only lines between two lines are refitted (an arc's ends stay); the profile is kept
-    as it was when a corner moves by more than twice the band, an edge vanishes or the
-    outline's area changes its sign. The primitive's ``fit_error`` becomes the vertices' RMS
-    distance to their lines (what the design-intent snap then trusts)."""
+    one. Only lines between two lines are refitted (an arc's ends stay); nearly parallel
+    neighbours keep their drawn corner, moved onto the refitted line. The profile is kept as
+    it was when a corner moves by more than twice the band, an edge vanishes or runs the other
+    way, the outline crosses itself or its area changes sign. The primitive's ``fit_error``
+    becomes the vertices' RMS distance to their lines when every line along facets was
+    refitted (what the design-intent snap then trusts)."""
     from freecad_pcs.engine.setcands import _plane as plane_frame
 
     if feat.get("type") != "revolve" or float(feat.get("angle", 360.0)) < 360.0:
@@ -2080,9 +2083,7 @@ def _fit_revolved_lines(feat: dict, body) -> None:
     # the facets' normals face out of the solid when the mesh's signed volume is positive:
     # then a line takes only the facets facing its own side (a thin wall's other face, a
     # band away, faces the other way)
-    tri = np.asarray(body.v, dtype=float)[faces]
-    vol = float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum()) / 6.0
-    facing = 1.0 if vol > 0 else -1.0
+    facing = _facing(body)
     if feat.get("role") == "cut":
         facing = -facing  # a Groove's profile is the void: its edges face into it
 
@@ -2135,7 +2136,7 @@ def _fit_revolved_lines(feat: dict, body) -> None:
         if prim.get("type") != "polygon" or len(segs) < 3:
             continue
         m = len(segs)
-        ccw = 1.0 if _area2(np.array([sg["start"] for sg in segs], dtype=float)) > 0 else -1.0
+        ccw = 1.0 if loop_area(np.array([sg["start"] for sg in segs], dtype=float)) > 0 else -1.0
         # per segment: its line (point, direction), refitted or as drawn, and the vertices
         # that refitted it; None for an arc
         lines, data = [], []
@@ -2234,7 +2235,7 @@ def _fit_revolved_lines(feat: dict, body) -> None:
         pts = np.array(corners)
         old_pts = np.array([segs[i]["start"] for i in starts], dtype=float)
         all_pts = np.array([sg["start"] for sg in segs], dtype=float)
-        if (_area2(pts) * _area2(all_pts) <= 0
+        if (loop_area(pts) * loop_area(all_pts) <= 0
                 or np.min(np.linalg.norm(pts - np.roll(pts, -1, axis=0), axis=1))
                 <= 1e-6 * float(np.ptp(all_pts, axis=0).max())):
             continue
@@ -2264,12 +2265,7 @@ def _fit_revolved_lines(feat: dict, body) -> None:
         # an arc between two groups keeps its own ends (its neighbours were not refitted)
         prim["segments"] = new
         if prim.get("name") == "rectangle":
-            ext = np.ptp(pts, axis=0)
-            if isinstance(prim.get("width"), (int, float)):
-                w_first = abs(prim["width"] - ext[0]) <= abs(prim["width"] - ext[1])
-                prim["width"], prim["height"] = ((float(ext[0]), float(ext[1])) if w_first
-                                                 else (float(ext[1]), float(ext[0])))
-            prim["center2d"] = (0.5 * (pts.min(axis=0) + pts.max(axis=0))).tolist()
+            _rectangle_sizes(prim, pts)
         resid = []
         for g in groups:
             if data[g[0]] is not None:
@@ -2284,10 +2280,6 @@ def _fit_revolved_lines(feat: dict, body) -> None:
             prim["fit_error"] = float(np.sqrt(np.mean(resid ** 2)))
         if all(sg.get("type") == "line" for sg in new):
             lp["points2d"] = pts.tolist()
-
-
-def _area2(p) -> float:
-    return 0.5 * float(np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]))
 
 
 #: A helical profile becomes the circle fitted to the wire's vertices when their RMS is below
@@ -2551,6 +2543,17 @@ def _all_axis_lines(prim: dict) -> bool:
     return True
 
 
+def _rectangle_sizes(prim: dict, pts) -> None:
+    """A rectangle primitive's width, height and centre from its (moved) corners ``pts``, in
+    place: each size the extent nearer its old value."""
+    ext = np.ptp(pts, axis=0)
+    if isinstance(prim.get("width"), (int, float)):
+        w_first = abs(prim["width"] - ext[0]) <= abs(prim["width"] - ext[1])
+        prim["width"], prim["height"] = ((float(ext[0]), float(ext[1])) if w_first
+                                         else (float(ext[1]), float(ext[0])))
+    prim["center2d"] = (0.5 * (pts.min(axis=0) + pts.max(axis=0))).tolist()
+
+
 def _axis_aligned(v) -> bool:
     return bool(np.any(np.abs(np.abs(np.asarray(v, dtype=float)) - 1.0) < 1e-12))
 
@@ -2641,13 +2644,7 @@ def snap_features(feats: list[dict], size: float, rel_tol: float = 2e-5, _sn=Non
                 # sizes and centre follow from the snapped corners
                 pts = np.array([sg["start"] for sg in prim["segments"]], dtype=float)
                 if prim.get("name") == "rectangle":
-                    ext = np.ptp(pts, axis=0)
-                    if isinstance(prim.get("width"), (int, float)):
-                        w_first = abs(prim["width"] - ext[0]) <= abs(prim["width"] - ext[1])
-                        prim["width"], prim["height"] = (
-                            (float(ext[0]), float(ext[1])) if w_first
-                            else (float(ext[1]), float(ext[0])))
-                    prim["center2d"] = (0.5 * (pts.min(axis=0) + pts.max(axis=0))).tolist()
+                    _rectangle_sizes(prim, pts)
     return sn.summary() if _sn is None else {}
 
 

@@ -171,13 +171,38 @@ def _centred(q) -> np.ndarray:
     return q - _centroid(q)
 
 
-def _sharpest(q: np.ndarray) -> tuple[int, float]:
-    """Index of the polygon's point of largest turning angle, and the angle (radians)."""
+def turns(q: np.ndarray) -> np.ndarray:
+    """Signed turning angle (radians) of a closed polygon at each of its points."""
     a = q - np.roll(q, 1, axis=0)
     b = np.roll(q, -1, axis=0) - q
-    ang = np.abs(np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], np.einsum("ij,ij->i", a, b)))
+    return np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], np.einsum("ij,ij->i", a, b))
+
+
+def _sharpest(q: np.ndarray) -> tuple[int, float]:
+    """Index of the polygon's point of largest turning angle, and the angle (radians)."""
+    ang = np.abs(turns(q))
     k = int(np.argmax(ang))
     return k, float(ang[k])
+
+
+def matched_shift(ref: np.ndarray, ring: np.ndarray) -> int:
+    """The roll of ``ring`` (k, d) whose points best match ``ref``'s (same k), about their
+    centres by least squares: a loft joins its sections point by point from the start."""
+    a = ref - ref.mean(axis=0)
+    b = ring - ring.mean(axis=0)
+    return int(np.argmax([np.einsum("ij,ij->", a, np.roll(b, -k, axis=0))
+                          for k in range(len(b))]))
+
+
+def loft_loops(loops) -> list | None:
+    """The loft's section loops resampled to :data:`LOFT_POINTS` from their matched starts (so
+    the sections' points correspond), or to half as many where a noisy section would cross
+    itself at that many (a scanned airfoil's thin tail); None when it still does."""
+    for n_pts in (LOFT_POINTS, LOFT_POINTS // 2):
+        out = [pf.resample_closed(np.asarray(q, dtype=np.float64), n_pts) for q in loops]
+        if not any(self_intersects(q) for q in out):
+            return out
+    return None
 
 
 def _plane(block: dict):
@@ -296,12 +321,8 @@ def loft_tube(params: dict, cell: float, ext=(0.0, 0.0), thin: float = 0.0) -> T
             corner = turn >= math.radians(CORNER_DEG)
         ring = pf.from_plane(q, o, np.cross(x, y), x)
         if rings and len(ring) == len(rings[-1]):
-            # the start that matches the previous profile's (least squares over the shifts
-            # about the centres): a loft joins its sections point by point from the start
-            a = rings[-1] - rings[-1].mean(axis=0)
-            b = ring - ring.mean(axis=0)
-            shift = int(np.argmax([np.einsum("ij,ij->", a, np.roll(b, -k, axis=0))
-                                   for k in range(len(b))]))
+            # the start that matches the previous profile's
+            shift = matched_shift(rings[-1], ring)
             ring, q = np.roll(ring, -shift, axis=0), np.roll(q, -shift, axis=0)
         rings.append(ring)
         flat.append(q)
@@ -713,16 +734,10 @@ def _solid(kind, p, cell, points=None, occ=None, slicer=None, faces=None):
                 tube = thin
         if tube is None:
             return None, None
-        secs = None
-        for n_pts in (LOFT_POINTS, LOFT_POINTS // 2):
-            # resampled from the matched start: the sections' points correspond; fewer where
-            # a noisy section would cross itself (a scanned airfoil's thin tail)
-            secs = [{"plane": plane, "loop2d": pf.resample_closed(q, n_pts)}
-                    for plane, q in tube.sections]
-            if not any(self_intersects(sc["loop2d"]) for sc in secs):
-                break
-        else:
+        loops = loft_loops([q for _, q in tube.sections])
+        if loops is None:
             return None, None
+        secs = [{"plane": plane, "loop2d": q} for (plane, _), q in zip(tube.sections, loops)]
         return tube, {"type": "loft", "plane": secs[0]["plane"], "loop2d": secs[0]["loop2d"],
                       "sections": secs[1:], "corner": tube.corner}
     if kind == "revolve":

@@ -963,18 +963,20 @@ def test_a_wire_swept_square_to_its_helix_keeps_its_radius():
 
 
 def test_a_lofts_end_sections_move_onto_the_flat_caps():
-    # an elliptic wing (chord 55, thickness 6.6 at z = 0; 0.7 of it at z = 75, moved back 3):
+    # an elliptic wing (chord 55.55, thickness 6.6 at z = 0; 0.7 of it at z = 75, moved back 3):
     # its loft set's sections lie square to the tilted path and stop short (z 1.1 and 74,
     # tilted 2.6 degrees); on the caps they are the root and tip faces: z = 0 and z = 75 in
-    # the world's planes, the chords 55 and 38.5
+    # the world's planes, the chords 55.55 and 38.9
     from types import SimpleNamespace
 
     from freecad_pcs.engine.slices import MeshSlicer
 
     n = 96
     t = np.linspace(0, 2 * np.pi, n, endpoint=False)
-    root = np.column_stack([27.5 * np.cos(t), 3.3 * np.sin(t), np.zeros(n)])
-    tip = np.column_stack([3.0 + 0.7 * 27.5 * np.cos(t), 0.7 * 3.3 * np.sin(t), np.full(n, 75.0)])
+    # the trailing half (+x) 2 % longer: its end is the sharper one
+    cx = np.cos(t) * np.where(np.cos(t) > 0, 1.02, 1.0)
+    root = np.column_stack([27.5 * cx, 3.3 * np.sin(t), np.zeros(n)])
+    tip = np.column_stack([3.0 + 0.7 * 27.5 * cx, 0.7 * 3.3 * np.sin(t), np.full(n, 75.0)])
     v = np.vstack([root, tip, [[0.0, 0.0, 0.0], [3.0, 0.0, 75.0]]])
     k = np.arange(n)
     k1 = (k + 1) % n
@@ -993,7 +995,8 @@ def test_a_lofts_end_sections_move_onto_the_flat_caps():
     xd = [np.cos(tilt), 0.0, -np.sin(tilt)]
 
     def section(z, s, dx):
-        q = np.column_stack([dx + s * 27.4 * np.cos(t[::3]), s * 3.25 * np.sin(t[::3])])
+        # from the leading end (-x): an ellipse's two ends are as sharp
+        q = np.column_stack([dx - s * 27.4 * np.cos(t[::3]), -s * 3.25 * np.sin(t[::3])])
         return {"plane": {"origin": [0.0, 0.0, z], "normal": nrm, "xdir": xd},
                 "loops": [{"points2d": q.tolist(), "primitive": None, "smooth": "corner"}]}
 
@@ -1002,13 +1005,14 @@ def test_a_lofts_end_sections_move_onto_the_flat_caps():
             "sections": [section(74.0, 0.71, 3.0)], "ruled": False}
     compose._fit_loft_caps(feat, body)
     secs = [feat] + feat["sections"]
-    for sc, z, chord in zip(secs, (0.0, 75.0), (55.0, 38.5)):
+    for sc, z, chord in zip(secs, (0.0, 75.0), (55.55, 38.885)):
         assert np.allclose(sc["plane"]["normal"], [0.0, 0.0, 1.0], atol=1e-9)
         assert sc["plane"]["origin"][2] == pytest.approx(z, abs=1e-9)
         q = np.array(sc["loops"][0]["points2d"])
         assert len(q) == 32
         assert np.ptp(q[:, 0]) == pytest.approx(chord, rel=2e-3)
-        assert abs(q[0, 1]) < 1e-6  # from the sharp end, as the section it replaced
+        assert abs(q[0, 1]) < 1e-6  # from a sharp end ...
+        assert q[0, 0] < q[:, 0].mean()  # ... the one the section it replaced started at
     # without a flat cap (an open end) the sections stay
     keep = f[:2 * n]
     body2 = SimpleNamespace(v=v, f=keep, fa=body.fa[:2 * n], fn=body.fn[:2 * n],

@@ -170,6 +170,8 @@ def test_a_wing_is_one_loft_of_matching_sections(swept):
     feats = _features(r)
     lf = feats[0]
     assert lf["type"] == "loft" and r.model["iou"] >= 0.95 and len(feats) <= 3
+    # the loft set's solid (not a loft through the composition's own slices)
+    assert lf["source"].startswith("set ") and lf["ruled"] is False
     assert len(lf["sections"]) >= 2
     loops = [lf["loops"][0]] + [s["loops"][0] for s in lf["sections"]]
     assert len({len(lp["points2d"]) for lp in loops}) == 1  # points correspond
