@@ -352,12 +352,34 @@ def working_model(obj):
     return model
 
 
+def _no_constant(name):
+    raise ValueError(f"{name} is not a JSON number")
+
+
+def _parsed_json(result) -> tuple[str, dict]:
+    """``(compact JSON text, its parsed document)`` of a PcsResult, a result dict or JSON text.
+
+    Text that is already on one line (the engine's compact result) is kept as it is and parsed
+    once: a refined CAD part's result is about 10 MB, and parsing it again and encoding it
+    anew cost more than a second in freecadcmd. NaN and Infinity are refused, as the encoder
+    refuses them.
+    """
+    if isinstance(result, str):
+        doc = json.loads(result, parse_constant=_no_constant)
+        text = result.strip()
+        if "\n" in text:
+            text = json.dumps(doc, separators=(",", ":"), allow_nan=False)
+        return text, doc
+    if isinstance(result, dict):
+        text = json.dumps(result, separators=(",", ":"), allow_nan=False)
+    else:
+        text = result.to_json(indent=None)
+    return text, json.loads(text)
+
+
 def result_to_json(result) -> str:
     """Return compact JSON text of a PcsResult, a result dict or JSON text."""
-    if isinstance(result, str):
-        return json.dumps(json.loads(result), separators=(",", ":"), allow_nan=False)
-    doc = result if isinstance(result, dict) else result.to_dict()
-    return json.dumps(doc, separators=(",", ":"), allow_nan=False)
+    return _parsed_json(result)[0]
 
 
 def store_result(obj, result, key: str | None = None) -> None:
@@ -366,8 +388,8 @@ def store_result(obj, result, key: str | None = None) -> None:
     ``key`` is the :func:`input_key` it was computed from (computed now when None and a mesh
     is linked). The chosen alternative is reset to the engine's best.
     """
-    text = result_to_json(result)
-    doc = json.loads(text)
+    text, doc = _parsed_json(result)
+    _remember_parsed(text, doc)
     if key is None and obj.Mesh is not None:
         key = input_key(obj)
     obj.ResultJson = text
@@ -386,18 +408,26 @@ _CACHE: OrderedDict = OrderedDict()
 _CACHE_SIZE = 6
 
 
+def _digest(text: str) -> str:
+    return hashlib.sha1(text.encode("utf-8")).hexdigest()
+
+
+def _remember_parsed(text: str, doc: dict) -> None:
+    _CACHE[_digest(text)] = doc
+    while len(_CACHE) > _CACHE_SIZE:
+        _CACHE.popitem(last=False)
+
+
 def result_dict(obj) -> dict:
     """Return the parsed ``ResultJson`` of a PcsAnalysis (cached; do not modify it)."""
     text = obj.ResultJson
     if not text:
         return {}
-    digest = hashlib.sha1(text.encode("utf-8")).hexdigest()
+    digest = _digest(text)
     hit = _CACHE.get(digest)
     if hit is None:
         hit = json.loads(text)
-        _CACHE[digest] = hit
-        while len(_CACHE) > _CACHE_SIZE:
-            _CACHE.popitem(last=False)
+        _remember_parsed(text, hit)
     else:
         _CACHE.move_to_end(digest)
     return hit

@@ -429,6 +429,10 @@ def test_compact_result_json_holds_the_same_numbers(analysed):
     rows = np.array([[1.23456789123, -0.000123456789, 5e-12], [1e20, 3.0, -7.25]])
     assert resultio._rows(rows, 8) == [resultio._vec(r, 8) for r in rows]
     assert resultio._rows(np.array([[np.nan, 1.0]]), 5) == [[None, 1.0]]
+    # the compact writer's text rows: the same numbers, NaN as null, empty as []
+    for a in (rows, np.array([[np.nan, 1.0]]), np.zeros((0, 3)), np.array([[-0.0, 1e-300, 2.5]])):
+        assert json.loads(resultio._rows_json(a, 8)) == resultio._rows(a, 8)
+    assert "NaN" not in compact and "\n" not in compact.strip()
 
 
 def test_the_engine_runs_on_one_blas_thread_and_gives_the_setting_back():

@@ -105,6 +105,20 @@ class TestAnalysis(DocumentTestCase):
         print(f"\n    engine on cylinder ({SEEDS} seeds): {took:.2f} s; "
               f"kinds {[s.Kind for s in sets]}", end=" ")
 
+    def test_stored_result_text_is_kept_and_parsed_once(self):
+        mesh_obj, _ = sample_mesh_feature(self.doc)
+        text = EngineResult.get()
+        analysis = make.make_analysis(self.doc, mesh_obj, {"Seeds": SEEDS}, result=text + "\n")
+        self.assertEqual(analysis.ResultJson, text)  # compact text stored as it came
+        doc = objects.result_dict(analysis)
+        self.assertEqual(doc, json.loads(text))
+        self.assertIs(objects.result_dict(analysis), doc)  # from the cache, not parsed again
+        # indented text is stored compact; NaN (which the engine never writes) is refused
+        pretty = json.dumps(json.loads(text), indent=1)
+        self.assertEqual(objects.result_to_json(pretty), text)
+        with self.assertRaises(ValueError):
+            objects.result_to_json(text.replace('"gauss_fit_error":', '"gauss_fit_error":NaN,"x":', 1))
+
     def test_recompute_reruns_only_on_changed_input(self):
         mesh_obj, _ = sample_mesh_feature(self.doc)
         analysis = make.make_analysis(self.doc, mesh_obj, {"Seeds": SEEDS},
