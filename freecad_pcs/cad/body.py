@@ -438,8 +438,7 @@ def make_feature_sketch(doc, feature: dict, loops: list[dict], container=None,
         sk.Label = f"Sketch {name}"
         sk.Placement = geometry.plane_placement(feature["plane"])
         drawn = sketch.add_loops(sk, loops, complete=complete)
-        sketch.settle_redundant(sk)
-        info = {"drawn": drawn, **sketch.sketch_status(sk)}
+        info = {"drawn": drawn, **sketch.settled_status(sk)}
         sk.addProperty("App::PropertyString", "PcsProfile", "PCS",
                        "What the loops were drawn as (freecad-pcs)")
         sk.PcsProfile = ", ".join(drawn)

@@ -264,6 +264,7 @@ def add_loops(sk, loops: list, constrain: bool = True, complete: bool = True) ->
             moved = np.abs(after - before).max(axis=1) if len(before) else np.zeros(0)
             ok = all(float(moved[a:b].max(initial=0.0)) <= tol for a, b, tol in checks)
             if ok:
+                _SOLVED[id(sk)] = _counts(sk)
                 return drawn
     FreeCAD.Console.PrintLog(f"{sk.Label}: the loops did not solve together; "
                              "drawing them one at a time\n")
@@ -284,6 +285,14 @@ def _truncate(sk, n_geo: int, n_con: int) -> None:
 #: Sketches whose loops are being carried over without a solve each (:func:`add_loops`):
 #: id -> [(first endpoint row, end row, tolerance) of each carried-over loop].
 _DEFERRED: dict = {}
+
+#: Sketches :func:`add_loops` has just solved (code 0): id -> their (geometry, constraint)
+#: counts then; :func:`settled_status` takes that solve instead of solving again.
+_SOLVED: dict = {}
+
+
+def _counts(sk) -> tuple:
+    return (len(sk.Geometry), len(sk.Constraints))
 
 
 def _draw_long_polyline(sk, p: np.ndarray, constrain: bool, complete: bool) -> str:
@@ -328,6 +337,23 @@ def settle_redundant(sk) -> int:
             break
         removed += n - len(sk.Constraints)
     return removed
+
+
+def settled_status(sk) -> dict:
+    """:func:`settle_redundant` then :func:`sketch_status`, with one solve where they took
+    two or three: the solve that ended :func:`add_loops` counts when the sketch has not changed
+    since (a whole sketch of 14 loops solves in about 0.18 s)."""
+    code = 0 if _SOLVED.pop(id(sk), None) == _counts(sk) else int(sk.solve())
+    for _ in range(MAX_REDUNDANCY_ROUNDS):
+        if code != -2:
+            break
+        n = len(sk.Constraints)
+        sk.autoRemoveRedundants(True)
+        if len(sk.Constraints) == n:
+            break
+        code = int(sk.solve())
+    flag = getattr(sk, "FullyConstrained", None)
+    return {"solve": code, "fully_constrained": None if flag is None else bool(flag)}
 
 
 def sketch_status(sk) -> dict:
@@ -700,7 +726,11 @@ def _at_current_points(sk, entries, tol: float) -> list:
     return out
 
 
-#: Most rounds of :func:`_drop_redundant` (each is one solve; two were enough in every case seen).
+#: Most rounds of :func:`settle_redundant` (each is one solve; two were enough in every case
+#: seen). :func:`_drop_redundant` goes on while each round removes something, up to one round
+#: per constraint of its batch: the solver may name one redundant coordinate a round (the
+#: octagonal pocket's 34 completion coordinates, 24 redundant: 6, 3, 2, then one a round),
+#: and giving up after eight rounds bisected the batch instead, 19 solves a loop.
 MAX_REDUNDANCY_ROUNDS = 8
 
 
@@ -731,7 +761,9 @@ def _drop_redundant(sk, first: int, count: int) -> list | None:
     before = [_signature(c) for c in saved]
     status = -2
     head = before[:first]
-    for _ in range(MAX_REDUNDANCY_ROUNDS):
+    now = before
+    for _ in range(max(MAX_REDUNDANCY_ROUNDS, count + 1)):
+        n_was = len(now)
         sk.autoRemoveRedundants(True)
         now = [_signature(c) for c in sk.Constraints]
         if now[:first] != head:
@@ -745,7 +777,7 @@ def _drop_redundant(sk, first: int, count: int) -> list | None:
                 sk.addConstraint(saved[:first])
             return None
         status = sk.solve()
-        if status != -2:
+        if status != -2 or len(now) == n_was:
             break
     if status != 0:
         return None

@@ -631,6 +631,24 @@ class TestOther(ModelCase):
         self.assertEqual(sketch.sketch_status(sk), {"solve": 0, "fully_constrained": True})
         self.assertEqual(sketch.settle_redundant(sk), 0)
 
+    def test_settled_status_takes_the_last_solve_of_add_loops(self):
+        import Sketcher
+
+        from freecad_pcs.cad import sketch
+
+        sk = self.doc.addObject("Sketcher::SketchObject", "S")
+        sketch.add_loops(sk, [rect_loop(0, 0, 40, 20), rect_loop(50, 0, 10, 10)])
+        self.assertIn(id(sk), sketch._SOLVED)  # solved together, nothing changed since
+        self.assertEqual(sketch.settled_status(sk), {"solve": 0, "fully_constrained": True})
+        self.assertNotIn(id(sk), sketch._SOLVED)
+        # a sketch changed after that solve is solved again, its late redundancy removed
+        sk2 = self.doc.addObject("Sketcher::SketchObject", "S2")
+        sketch.add_loops(sk2, [rect_loop(0, 0, 40, 20), rect_loop(50, 0, 10, 10)])
+        n = len(sk2.Constraints)
+        sk2.addConstraint(Sketcher.Constraint("DistanceX", 2, 1, 2, 2, -40.0))  # a second width
+        self.assertEqual(sketch.settled_status(sk2), {"solve": 0, "fully_constrained": True})
+        self.assertEqual(len(sk2.Constraints), n)
+
     def test_separate_solids_keep_the_largest_outline(self):
         # an island inside a hole and a second outline far away: a Body holds one solid
         loops = [rect_loop(0, 0, 50, 50), rect_loop(10, 10, 30, 30), rect_loop(20, 20, 10, 10),
