@@ -660,7 +660,10 @@ def _try_many(sk, entries, before, size, record: list | None = None) -> list:
     per constraint). Return the entries left out."""
     if not entries:
         return []
-    if not _spend(sk):
+    if not _spend(sk) or _fully_constrained(sk):
+        # a fully constrained sketch takes no further independent constraint: each would be
+        # refused as redundant or conflicting (the octagonal pocket's loops, their junctions
+        # fixed by half the completion coordinates, bisected the other half: 19 solves a loop)
         return list(entries)
     entries = _at_current_points(sk, entries, SOLVER_TOLERANCE * size)
     if len(entries) == 1:
@@ -695,6 +698,12 @@ def _try_many(sk, entries, before, size, record: list | None = None) -> list:
     half = len(entries) // 2
     return (_try_many(sk, entries[:half], before, size, record)
             + _try_many(sk, entries[half:], before, size, record))
+
+
+def _fully_constrained(sk) -> bool:
+    """The sketch's ``FullyConstrained`` flag, which its last :meth:`solve` set (every path
+    here ends in a solve of the constraints it keeps); False where the flag does not exist."""
+    return bool(getattr(sk, "FullyConstrained", False))
 
 
 def _at_current_points(sk, entries, tol: float) -> list:

@@ -649,6 +649,39 @@ class TestOther(ModelCase):
         self.assertEqual(sketch.settled_status(sk2), {"solve": 0, "fully_constrained": True})
         self.assertEqual(len(sk2.Constraints), n)
 
+    def test_a_fully_constrained_sketch_is_offered_no_more_constraints(self):
+        import Part
+
+        from freecad_pcs.cad import sketch
+
+        sk = self.doc.addObject("Sketcher::SketchObject", "S")
+        sketch.add_loops(sk, [rect_loop(0, 0, 40, 20)])
+        self.assertEqual(sketch.sketch_status(sk), {"solve": 0, "fully_constrained": True})
+
+        class Counting:  # the sketch, its solves counted
+            solves = 0
+
+            def __getattr__(self, name):
+                return getattr(sk, name)
+
+            def solve(self):
+                Counting.solves += 1
+                return sk.solve()
+
+        n = len(sk.Constraints)
+        extra = [(None, "DistanceX", -1, 1, 0, 1, 1.0), (None, "DistanceY", -1, 1, 2, 2, 20.0)]
+        left = sketch._try_many(Counting(), extra, sketch._endpoints(sk), 40.0)
+        self.assertEqual(left, extra)
+        self.assertEqual((Counting.solves, len(sk.Constraints)), (0, n))
+        # one free point: its coordinates are tried (and kept)
+        sk2 = self.doc.addObject("Sketcher::SketchObject", "S2")
+        sk2.addGeometry(Part.Point(FreeCAD.Vector(3, 4, 0)))
+        sk2.solve()
+        left = sketch._try_many(sk2, [(None, "DistanceX", -1, 1, 0, 1, 3.0),
+                                      (None, "DistanceY", -1, 1, 0, 1, 4.0)],
+                                sketch._endpoints(sk2), 5.0)
+        self.assertEqual((left, len(sk2.Constraints)), ([], 2))
+
     def test_separate_solids_keep_the_largest_outline(self):
         # an island inside a hole and a second outline far away: a Body holds one solid
         loops = [rect_loop(0, 0, 50, 50), rect_loop(10, 10, 30, 30), rect_loop(20, 20, 10, 10),
