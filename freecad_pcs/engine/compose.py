@@ -1141,33 +1141,42 @@ def select_features(cands, occ, params: ComposeParams, cost: float | None = None
     m_total = int(occ.sum())
     inter, union = 0, m_total
     seq = []
-    used = set()
+    # every candidate's counts in one product per round: ``member`` (candidates x grid
+    # points, a 1 per point inside) times the points outside the model so far, of the mesh
+    # and not (the same integers as counting candidate by candidate: the rocker arm's 1,545
+    # candidates, 7.5M memberships, took 0.42 s a selection that way)
+    sizes = np.array([len(c.idx) for c in cands], dtype=np.int64)
+    member = sparse.csr_matrix(
+        (np.ones(int(sizes.sum()), dtype=np.float32),
+         np.concatenate([np.asarray(c.idx, dtype=np.int32) for c in cands])
+         if len(cands) else np.zeros(0, dtype=np.int32),
+         np.concatenate([[0], np.cumsum(sizes)])), shape=(len(cands), n))
+    occ_f = occ.astype(np.float32)
+    in_mesh = np.rint(member @ occ_f).astype(np.int64)  # exact: sums of ones below 2**24
+    out_mesh = sizes - in_mesh
+    is_add = np.array([c.role == "add" for c in cands], dtype=bool)
+    open_ = sizes > 0
     for _ in range(params.max_features):
-        best = None
         cur = inter / union if union else 1.0
-        for ci, c in enumerate(cands):
-            if ci in used or len(c.idx) == 0:
-                continue
-            if c.role == "cut" and not seq:
-                continue
-            o = occ[c.idx]
-            s = state[c.idx]
-            if c.role == "add":
-                ni = inter + int(np.count_nonzero(o & ~s))
-                nu = union + int(np.count_nonzero(~o & ~s))
-            else:
-                ni = inter - int(np.count_nonzero(o & s))
-                nu = union - int(np.count_nonzero(~o & s))
-            gain = (ni / nu if nu else 1.0) - cur
-            if best is None or gain > best[0]:
-                best = (gain, ci, ni, nu)
-        if best is None or best[0] <= cost:
+        free = (~state).astype(np.float32)
+        a = np.rint(member @ (occ_f * free)).astype(np.int64)  # of the mesh, outside the model
+        b = np.rint(member @ ((1.0 - occ_f) * free)).astype(np.int64)
+        ni = np.where(is_add, inter + a, inter - (in_mesh - a))
+        nu = np.where(is_add, union + b, union - (out_mesh - b))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            gain = np.where(nu != 0, ni / np.where(nu != 0, nu, 1), 1.0) - cur
+        ok = open_ & (is_add | bool(seq))
+        if not ok.any():
             break
-        gain, ci, inter, union = best
+        gain = np.where(ok, gain, -np.inf)
+        ci = int(np.argmax(gain))  # the first of the best, as the loop over candidates took
+        if not gain[ci] > cost:
+            break
+        inter, union = int(ni[ci]), int(nu[ci])
         c = cands[ci]
         state[c.idx] = c.role == "add"
-        seq.append([ci, c.role, float(gain)])
-        used.add(ci)
+        seq.append([ci, c.role, float(gain[ci])])
+        open_[ci] = False
     # backward: drop features that do not earn their place in the final model
     changed = True
     while changed and len(seq) > 1:

@@ -260,7 +260,6 @@ class Raster:
         if i_hi <= i_lo or j_hi <= j_lo:
             return Raster(self.lo, self.step, mask)
         wu, wv = i_hi - i_lo, j_hi - j_lo
-        acc = np.zeros((wu + 1, wv), dtype=np.int8)
         vs = self.lo[1] + (np.arange(j_lo, j_hi) + 0.5) * self.step[1]
         p = allp
         q = np.vstack([np.roll(lp, -1, axis=0) for lp in loops])
@@ -280,8 +279,9 @@ class Raster:
             x = p[eid, 0] + s * (q[eid, 0] - p[eid, 0])
             i = np.ceil((x - self.lo[0]) / self.step[0] - 0.5).astype(np.int64) - i_lo
             i = np.clip(i, 0, wu)
-            np.add.at(acc, (i, row), 1)
-            mask[i_lo:i_hi, j_lo:j_hi] = (np.cumsum(acc[:wu], axis=0) % 2).astype(bool)
+            # crossings per cell (np.add.at's counts, by one bincount), their parity summed
+            acc = np.bincount(i * wv + row, minlength=(wu + 1) * wv).reshape(wu + 1, wv)
+            mask[i_lo:i_hi, j_lo:j_hi] = (np.cumsum(acc[:wu], axis=0) & 1).astype(bool)
         return Raster(self.lo, self.step, mask)
 
     @property

@@ -1034,3 +1034,126 @@ def test_a_grooves_profile_is_fitted_to_the_faces_of_its_void():
     pts = _groove_fit(None, drawn, mesh=mesh, role="cut")
     assert np.allclose(np.sort(np.unique(np.round(pts[:, 0], 6))), [0.0, 20.0])
     assert np.isclose(pts[:, 1].min(), 5.0)
+
+
+
+def _select_one_by_one(cands, occ, params, cost):
+    """:func:`compose.select_features` as it was written before its counts came from one
+    sparse product per round: every candidate counted on its own, then the backward pass."""
+    n = len(occ)
+    state = np.zeros(n, dtype=bool)
+    inter, union = 0, int(occ.sum())
+    seq, used = [], set()
+    for _ in range(params.max_features):
+        best = None
+        cur = inter / union if union else 1.0
+        for ci, c in enumerate(cands):
+            if ci in used or len(c.idx) == 0 or (c.role == "cut" and not seq):
+                continue
+            o, s = occ[c.idx], state[c.idx]
+            if c.role == "add":
+                ni = inter + int(np.count_nonzero(o & ~s))
+                nu = union + int(np.count_nonzero(~o & ~s))
+            else:
+                ni = inter - int(np.count_nonzero(o & s))
+                nu = union - int(np.count_nonzero(~o & s))
+            gain = (ni / nu if nu else 1.0) - cur
+            if best is None or gain > best[0]:
+                best = (gain, ci, ni, nu)
+        if best is None or best[0] <= cost:
+            break
+        gain, ci, inter, union = best
+        state[cands[ci].idx] = cands[ci].role == "add"
+        seq.append([ci, cands[ci].role, float(gain)])
+        used.add(ci)
+    changed = True
+    while changed and len(seq) > 1:
+        changed = False
+        full = occupancy.iou(compose._evaluate([(s[0], s[1]) for s in seq], cands, occ, n), occ)
+        for k in range(len(seq)):
+            rest = [(s[0], s[1]) for j, s in enumerate(seq) if j != k]
+            if not rest or cands[rest[0][0]].role != "add":
+                continue
+            without = occupancy.iou(compose._evaluate(rest, cands, occ, n), occ)
+            if full - without < cost:
+                seq.pop(k)
+                changed = True
+                break
+    final = compose._evaluate([(s[0], s[1]) for s in seq], cands, occ, n)
+    return seq, occupancy.iou(final, occ), final
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_selection_counts_as_the_candidate_by_candidate_loop(seed):
+    # random sets of grid points, adds and cuts, some empty, some with repeated points, a tie
+    rng = np.random.default_rng(seed)
+    n = 4000
+    occ = np.zeros(n, dtype=bool)
+    occ[rng.integers(0, n, 1500)] = True
+    occ[:600] = True
+    air = np.flatnonzero(~occ)
+    cands = []
+    for k in range(60):
+        if k % 4 == 3:  # cuts: mostly air, so that they pay once adds have overshot
+            idx = np.sort(np.concatenate([rng.choice(air, int(rng.integers(50, 300))),
+                                          rng.integers(0, n, 10)]))
+        elif k % 7:
+            idx = np.sort(rng.integers(0, n, int(rng.integers(0, 1200))))
+        else:
+            idx = np.arange(100 * (k % 3), 700 + 100 * (k % 3))
+        cands.append(compose.Candidate("extrude", "cut" if k % 4 == 3 else "add", "layer", 0,
+                                       0.0, 1.0, [], None, idx.astype(np.int64)))
+    cands.append(cands[0])  # an exact tie: the first of the two is taken
+    params = compose.ComposeParams(max_features=12)
+    got = compose.select_features(cands, occ, params, cost=1e-3)
+    want = _select_one_by_one(cands, occ, params, 1e-3)
+    assert len(want[0]) >= 2 and any(e[1] == "cut" for e in want[0])
+    assert got[0] == want[0]  # the same candidates, roles and gains, to the last bit
+    assert got[1] == want[1]
+    assert np.array_equal(got[2], want[2])
+
+
+def _filled_with_add_at(ras, loops):
+    """:meth:`slices.Raster.filled` as written with ``np.add.at`` on an int8 accumulator."""
+    nu, nv = ras.mask.shape
+    loops = [np.asarray(p, dtype=np.float64) for p in loops if len(p) >= 3]
+    mask = np.zeros((nu, nv), dtype=bool)
+    allp = np.vstack(loops)
+    i_lo = max(int(np.floor((allp[:, 0].min() - ras.lo[0]) / ras.step[0])) - 1, 0)
+    i_hi = min(int(np.ceil((allp[:, 0].max() - ras.lo[0]) / ras.step[0])) + 1, nu)
+    j_lo = max(int(np.floor((allp[:, 1].min() - ras.lo[1]) / ras.step[1])) - 1, 0)
+    j_hi = min(int(np.ceil((allp[:, 1].max() - ras.lo[1]) / ras.step[1])) + 1, nv)
+    wu, wv = i_hi - i_lo, j_hi - j_lo
+    acc = np.zeros((wu + 1, wv), dtype=np.int8)
+    vs = ras.lo[1] + (np.arange(j_lo, j_hi) + 0.5) * ras.step[1]
+    p, q = allp, np.vstack([np.roll(lp, -1, axis=0) for lp in loops])
+    y0, y1 = p[:, 1], q[:, 1]
+    lo_y, hi_y = np.minimum(y0, y1), np.maximum(y0, y1)
+    j0 = np.maximum(np.ceil((lo_y - ras.lo[1]) / ras.step[1] - 0.5).astype(np.int64) - j_lo, 0)
+    j1 = np.minimum(np.ceil((hi_y - ras.lo[1]) / ras.step[1] - 0.5).astype(np.int64) - 1 - j_lo,
+                    wv - 1)
+    cnt = np.maximum(j1 - j0 + 1, 0)
+    eid = np.repeat(np.arange(len(p)), cnt)
+    row = j0[eid] + (np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt))
+    s = (vs[row] - y0[eid]) / (y1[eid] - y0[eid])
+    x = p[eid, 0] + s * (q[eid, 0] - p[eid, 0])
+    i = np.clip(np.ceil((x - ras.lo[0]) / ras.step[0] - 0.5).astype(np.int64) - i_lo, 0, wu)
+    np.add.at(acc, (i, row), 1)
+    mask[i_lo:i_hi, j_lo:j_hi] = (np.cumsum(acc[:wu], axis=0) % 2).astype(bool)
+    return mask
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_filled_counts_crossings_as_add_at_did(seed):
+    # star-shaped loops with a hole, one loop of many thin teeth (several crossings a cell)
+    rng = np.random.default_rng(seed)
+    ras = slices.Raster.frame(np.array([-1.0, -1.0]), np.array([1.0, 1.0]), cells=90)
+    t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+    r = 0.6 + 0.3 * rng.random(400)
+    star = np.column_stack([r * np.cos(t), r * np.sin(t)])
+    hole = 0.2 * np.column_stack([np.cos(t[::8]), -np.sin(t[::8])]) + rng.normal(0, 0.01, 2)
+    teeth = np.column_stack([np.linspace(-0.9, 0.9, 300), np.where(np.arange(300) % 2, 0.9, -0.9)])
+    teeth = np.vstack([teeth, [[0.9, -0.95], [-0.9, -0.95]]])
+    for loops in ([star, hole], [teeth], [star[::3], teeth[::2] * 0.5]):
+        got = ras.filled(loops).mask
+        assert got.any() and np.array_equal(got, _filled_with_add_at(ras, loops))
