@@ -718,6 +718,31 @@ def _build_model_guarded(doc, model: dict, mode: str, job: dict, warnings: list)
     return out
 
 
+def solid_measures(shape) -> tuple[float, float]:
+    """``(Volume, Area)`` of ``shape``, each solid integrated once for all its placed copies.
+
+    OCC integrates a shape's volume and area anew at every call, and a copy placed elsewhere
+    (an App::Link of a repeated body: counter.unitsmm's five threaded screws) is the same
+    solid moved: 4.5 s of the counter's report went to integrating the same screw five times
+    over. A shape that is not a compound of solids only (loose faces) is measured whole.
+    """
+    solids = list(shape.Solids)
+    if not solids or len(shape.Faces) != sum(len(s.Faces) for s in solids):
+        return float(shape.Volume), float(shape.Area)
+    seen: list = []  # [(solid, volume, area)], one per distinct solid
+    volume = area = 0.0
+    for solid in solids:
+        for other, v, a in seen:
+            if solid.isPartner(other):
+                break
+        else:
+            v, a = float(solid.Volume), float(solid.Area)
+            seen.append((solid, v, a))
+        volume += v
+        area += a
+    return volume, area
+
+
 def reported_volume(occ: float, tess: float | None) -> tuple[float, str | None]:
     """``(volume, warning or None)`` of the part: OCC's, or its tessellation's when OCC's is
     more than :data:`VOLUME_DISAGREES` below it. A chordal tessellation lies within its
@@ -860,7 +885,8 @@ def _report(job, result, set_objs, built, shape, agree, timings, warnings,
         from freecad_pcs.cad.geometry import shape_box
 
         bb = shape_box(shape)
-        part = {"volume": float(shape.Volume), "area": float(shape.Area),
+        volume, area = solid_measures(shape)
+        part = {"volume": volume, "area": area,
                 "solids": len(shape.Solids),
                 "valid": True if (model_built or {}).get("valid") else bool(shape.isValid()),
                 "bbox": [bb.XMin, bb.YMin, bb.ZMin, bb.XMax, bb.YMax, bb.ZMax]}

@@ -219,6 +219,32 @@ def _chord_links(v: np.ndarray):
     return length, turn, equal & small
 
 
+def _vertex_piece_bound(turn: np.ndarray) -> int:
+    """A lower bound on the pieces :func:`_segment_vertices` can give a loop of these turnings.
+
+    Every arc it makes (a run of links, a merge, a grown run, a whole circle) turns the same
+    way, by at most :data:`MAX_CHORD_TURN_DEG`, at each of its inner vertices. So a vertex
+    that turns by more, or not at all, ends a piece, and of two neighbouring vertices that
+    turn opposite ways one at least does: a run of L such neighbour pairs holds
+    ``ceil(L / 2)`` piece ends. A scan's outline turns either way from vertex to vertex, and
+    above :data:`MAX_SEGMENTS_EXACT` pieces the vertex method's chain is never taken (the
+    rocker arm's loops: 0.1 s each for nothing).
+    """
+    m = len(turn)
+    if m == 0:
+        return 0
+    can = (turn != 0) & (np.abs(turn) <= math.radians(MAX_CHORD_TURN_DEG))
+    sign = np.sign(turn)
+    conflict = can & np.roll(can, -1) & (sign != np.roll(sign, -1))  # vertices k and k + 1
+    bound = int(np.count_nonzero(~can))
+    if conflict.all():
+        return bound + m // 2
+    c = np.roll(conflict, -(int(np.flatnonzero(~conflict)[0]) + 1)).astype(np.int8)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], c, [0]])))
+    runs = edges[1::2] - edges[::2]
+    return bound + int(np.sum((runs + 1) // 2))
+
+
 def _similar_turn(a: float, b: float) -> bool:
     return a * b > 0 and abs(a - b) <= CHORD_TURN_TOL * max(abs(a), abs(b)) + math.radians(0.5)
 
@@ -993,7 +1019,9 @@ def segment_loop(points2d, closed: bool = True, tol: float | None = None,
         if dense is not None and len(dense["segments"]) <= MAX_SEGMENTS:
             return _finish(dense["segments"], p, TANGENT_DEG[1])
         return None
-    vertex = _segment_vertices(v, tol if tol is not None else VERTEX_TOL * size, size)
+    vertex = None
+    if _vertex_piece_bound(_chord_links(v)[1]) <= MAX_SEGMENTS_EXACT:
+        vertex = _segment_vertices(v, tol if tol is not None else VERTEX_TOL * size, size)
     if vertex is not None and vertex.get("type") == "circle":
         return _circle(np.asarray(vertex["center2d"]), vertex["radius"], p)
     n_vertex = len(vertex["segments"]) if vertex is not None else math.inf

@@ -575,3 +575,43 @@ def test_a_wavy_scan_outline_at_a_loose_tolerance(seed):
                 d = np.linalg.norm(np.subtract(s[key], s["center"]))
                 assert abs(d - s["radius"]) <= sg.BRIDGE_TOL * size
     assert prim["fit_error"] <= 0.003 * size
+
+
+def _loops_for_the_bound():
+    """Exact tessellations (arcs of equal and unequal chords), a scan's noisy outlines and
+    loops between the two."""
+    out = [circle(), circle(chords=40), rounded_rectangle(40, 20, 5, chords=6),
+           slot(30, 6), hexagon(), l_shape(), chamfered_rectangle(30, 20, 3), plate(),
+           densify_lines(rounded_rectangle(40, 20, 5, chords=8), 4)]
+    fine = rounded_rectangle(40, 20, 5, chords=64)
+    for k, sigma in enumerate((1e-5, 3e-4, 3e-3, 1e-2)):
+        out.append(noisy(fine, n=300, sigma=sigma, seed=k))
+        out.append(noisy(plate(chords=24), n=120, sigma=sigma, seed=k + 7))
+    return out
+
+
+def test_the_vertex_method_bound_never_exceeds_its_pieces():
+    from freecad_pcs.engine import segment as sg
+
+    seen_above = 0
+    for p in _loops_for_the_bound():
+        v = sg._clean(np.asarray(p, dtype=np.float64), float(np.ptp(p, axis=0).max()))
+        if sg.signed_area(v) < 0:
+            v = v[::-1].copy()
+        size = pf.profile_size(pf.resample_closed(v, 256))
+        bound = sg._vertex_piece_bound(sg._chord_links(v)[1])
+        got = sg._segment_vertices(v, sg.VERTEX_TOL * size, size)
+        pieces = 1 if got is not None and got.get("type") == "circle" else (
+            len(got["segments"]) if got is not None else math.inf)
+        assert bound <= pieces
+        seen_above += bound > sg.MAX_SEGMENTS_EXACT
+    assert seen_above >= 4  # the noisy outlines are left to the dense method
+
+
+def test_segment_loop_is_the_same_with_the_vertex_method_bound(monkeypatch):
+    from freecad_pcs.engine import segment as sg
+
+    loops = _loops_for_the_bound()
+    with_bound = [segment_loop(p) for p in loops]
+    monkeypatch.setattr(sg, "_vertex_piece_bound", lambda turn: 0)
+    assert [segment_loop(p) for p in loops] == with_bound

@@ -196,3 +196,27 @@ class TestAgreement(DocumentTestCase):
             model.make_unexplained_mesh(self.doc, self.mesh_obj, [])
         with self.assertRaises(ValueError):
             model.make_unexplained_mesh(self.doc, self.mesh_obj, [10 ** 9])
+
+
+class TestSolidMeasures(DocumentTestCase):
+    def test_placed_copies_are_measured_once_with_the_same_totals(self):
+        import FreeCAD
+        import Part
+
+        from freecad_pcs import headless
+
+        screw = Part.makeCylinder(2.0, 10.0).fuse(Part.makeSphere(2.5, FreeCAD.Vector(0, 0, 10)))
+        copies = []
+        for k in range(4):
+            c = Part.Shape(screw)  # the same solid placed elsewhere, as a Link's shape is
+            c.Placement = FreeCAD.Placement(FreeCAD.Vector(10 * k, 5, 0),
+                                            FreeCAD.Rotation(FreeCAD.Vector(0, 0, 1), 30 * k))
+            copies.append(c)
+        self.assertTrue(copies[1].isPartner(copies[3]))
+        part = Part.Compound([Part.makeBox(30, 3, 2)] + copies)
+        volume, area = headless.solid_measures(part)
+        self.assertAlmostEqual(volume, part.Volume, delta=1e-9 * part.Volume)
+        self.assertAlmostEqual(area, part.Area, delta=1e-9 * part.Area)
+        # a loose face beside the solids: the whole shape is measured as OCC measures it
+        loose = Part.Compound([Part.makeBox(1, 1, 1), Part.makePlane(2, 2)])
+        self.assertEqual(headless.solid_measures(loose), (loose.Volume, loose.Area))
