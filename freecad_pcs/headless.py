@@ -648,8 +648,12 @@ def reconstruct(job: dict, extras: dict | None = None) -> dict:
             _extras(extras, analysis, set_objs, built, shape, warnings, model_built)
             timings["extras"] = time.perf_counter() - t
         timings["total"] = time.perf_counter() - t_all
+        t = time.perf_counter()
         rep = _report(job, result, set_objs, built, shape, agree, timings, warnings,
                       model_built)
+        # after "total": the part's OCC volume and area are integrated here (4.4 s of the
+        # counter's run once, outside every figure)
+        rep["timings"]["report"] = round(time.perf_counter() - t, 3)
     finally:
         FreeCAD.closeDocument(doc.Name)
     if job.get("report"):

@@ -467,6 +467,7 @@ class TestHeadless(unittest.TestCase):
         for key in ("id", "kind", "material", "n_sections", "params"):
             self.assertIn(key, rep["sets"][0])
         self.assertIn("total", rep["timings"])
+        self.assertGreaterEqual(rep["timings"]["report"], 0.0)  # the report's own making
         doc = FreeCAD.openDocument(out)
         try:
             self.assertTrue([o for o in doc.Objects if objects.is_analysis(o)])
