@@ -53,7 +53,8 @@ class AnalysisParams:
     compose_params: ComposeParams = field(default_factory=ComposeParams)
     residual_rounds: int = 2
     residual_seeds: int = 150
-    #: Processes for the sections (``compute_sections(workers=)``) and the compose stage's
+    #: Processes for the sections (``compute_sections(workers=)``), the sets' descriptions
+    #: (``describe_sets(workers=)``) and the compose stage's
     #: directions (``compose(workers=)``): how the run is done, not
     #: what it computes (the result is the same), so it is not written to result.json. The
     #: command line uses up to 2; FreeCAD's GUI 1.
@@ -325,7 +326,7 @@ def _analyze_mesh(mesh, params, progress, cancel, path, stop_after):
     except ImportError:
         sweeps = None
     if sweeps is not None and params.describe_sweeps:
-        sweeps.describe_sets(result, model)
+        sweeps.describe_sets(result, model, workers=params.workers)
     default_selection(result.sets, result.sections)
     clock.stop()
 

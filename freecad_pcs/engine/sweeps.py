@@ -175,7 +175,7 @@ KINDS = ("extrusion", "revolve", "helical", "sweep", "loft", "swept_blend", "unk
 # --------------------------------------------------------------------------------------------
 
 
-def describe_sets(result, model=None) -> None:
+def describe_sets(result, model=None, workers: int = 1) -> None:
     """Fill every set of ``result.sets`` in place with its sweep description.
 
     Parameters
@@ -186,6 +186,10 @@ def describe_sets(result, model=None) -> None:
     model : MeshModel, optional
         The working mesh. Without it extents come from the sections alone and the ambiguity
         regions are made of section points.
+    workers : int
+        Processes for the sets' descriptions (``parallel.fork_map``, one set a job; the same
+        descriptions in the same order for any number): a set's path fits and profiles do
+        not depend on the other sets.
 
     Returns
     -------
@@ -194,19 +198,28 @@ def describe_sets(result, model=None) -> None:
         ``ambiguous_with``, ``ambiguity_score``, ``order`` and ``trajectory`` (the path as a
         B-spline block with ``poles``, ``closed``, ``length``; ``None`` when unknown).
     """
+    from freecad_pcs.engine.parallel import fork_map
+
     sections = result.sections
-    regions = []
+    members = []
     for s in result.sets:
         ids = [int(i) for i in s.get("section_ids", [])]
         bad = [i for i in ids if not 0 <= i < len(sections)]
         if bad:
             raise ValueError(f"set {s.get('id')} names sections {bad[:5]} that do not exist "
                              f"(result has {len(sections)})")
+        members.append(ids)
+
+    def job(k):
+        secs = [sections[i] for i in members[k]]
         try:
-            desc = describe_set([sections[i] for i in ids], model)
+            return describe_set(secs, model)
         except (ValueError, np.linalg.LinAlgError, FloatingPointError) as exc:
-            log.warning("set %s: sweep description failed: %s", s.get("id"), exc)
-            desc = _unknown_description([sections[i] for i in ids], str(exc))
+            log.warning("set %s: sweep description failed: %s", result.sets[k].get("id"), exc)
+            return _unknown_description(secs, str(exc))
+
+    regions = []
+    for s, desc in zip(result.sets, fork_map(job, len(result.sets), workers)):
         regions.append(desc.pop("_region"))
         s.update(desc)
     _ambiguity(result.sets, regions, model)

@@ -458,3 +458,19 @@ def test_noisy_cylinder_is_still_an_extrusion():
     prim = st["params"]["profile"]["primitive"]
     assert prim is not None and prim["type"] == "circle"
     assert prim["radius"] == pytest.approx(10.0, rel=0.02)
+
+
+def test_sets_described_in_two_processes_are_the_same():
+    # the tee's sets and the mug's (a failing description included: a one-section set)
+    for name in ("tee", "mug"):
+        _s, m, secs, labels = _sections(name)
+        labels = labels.copy()
+        labels[np.flatnonzero(labels >= 0)[0]] = labels.max() + 1  # a set of one section
+        one = PcsResult(mesh={}, params={}, sections=list(secs), labels=labels)
+        one.sets = build_sets(one, one.labels)
+        two = PcsResult(mesh={}, params={}, sections=list(secs), labels=labels)
+        two.sets = build_sets(two, two.labels)
+        sweeps.describe_sets(one, m)
+        sweeps.describe_sets(two, m, workers=2)
+        assert len(one.sets) >= 3
+        assert json.dumps(one.to_dict()["sets"]) == json.dumps(two.to_dict()["sets"])
