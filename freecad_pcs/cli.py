@@ -115,7 +115,8 @@ def cmd_sections(args) -> int:
                             workers=AnalysisParams.command_line_workers())
     res, model = analyze_mesh(args.mesh, params, stop_after="sections")
     sections, timings = res.sections, res.timings
-    res.to_json(args.out)
+    # compact: the rocker arm's 889 sections are 13 MB and 1.2 s indented, 7 MB and 0.16 s so
+    res.to_json(args.out, indent=None)
     if args.plot:
         from freecad_pcs.engine.plot import plot_pcs
 
@@ -138,7 +139,7 @@ def run_analysis(mesh, out, plot=None, seeds=500, neighbors=10, dim=5, outlier_t
                             workers=AnalysisParams.command_line_workers())
     result, model = analyze_mesh(mesh, params)
     if out:
-        result.to_json(out)
+        result.to_json(out, indent=None)  # compact, as ``sections`` writes it
     if plot:
         from freecad_pcs.engine.plot import plot_sets
 

@@ -783,7 +783,7 @@ def _extras(extras, analysis, set_objs, built, shape, warnings, model_built=None
 
     result = objects.result_of(analysis)
     if extras.get("result_json"):
-        result.to_json(extras["result_json"])
+        result.to_json(extras["result_json"], indent=None)
     if extras.get("sections_csv"):
         export.export_csv(extras["sections_csv"], analysis)
     model = None

@@ -374,7 +374,9 @@ def test_cli_analyze(tmp_path, sample_cache):
     out, png = tmp_path / "r.json", tmp_path / "sets.png"
     r = _cli("analyze", str(mesh), "--out", str(out), "--plot", str(png), "--seeds", "300")
     assert r.returncode == 0, r.stderr
-    doc = json.loads(out.read_text())
+    text = out.read_text()
+    assert len(text.strip().splitlines()) == 1  # written compact (one line)
+    doc = json.loads(text)
     assert 3 <= len(doc["sets"]) <= 9
     assert png.stat().st_size > 10_000
     assert doc["model"]["bodies"] and "compose" in doc["timings"]
