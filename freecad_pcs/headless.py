@@ -737,7 +737,8 @@ def solid_measures(shape) -> tuple[float, float]:
     volume = area = 0.0
     for solid in solids:
         for other, v, a in seen:
-            if solid.isPartner(other):
+            # the same solid moved, the same way out (a reversed copy's volume is negative)
+            if solid.isPartner(other) and solid.Orientation == other.Orientation:
                 break
         else:
             v, a = float(solid.Volume), float(solid.Area)

@@ -361,8 +361,9 @@ def _parsed_json(result) -> tuple[str, dict]:
 
     Text that is already on one line (the engine's compact result) is kept as it is and parsed
     once: a refined CAD part's result is about 10 MB, and parsing it again and encoding it
-    anew cost more than a second in freecadcmd. NaN and Infinity are refused, as the encoder
-    refuses them.
+    anew cost more than a second in freecadcmd. One-line text from elsewhere is kept as it is
+    too (with whatever separators it has). NaN and Infinity are refused, as the encoder
+    refuses them; a number too large for a float (``1e999``) is not caught here.
     """
     if isinstance(result, str):
         doc = json.loads(result, parse_constant=_no_constant)

@@ -243,11 +243,12 @@ def add_loops(sk, loops: list, constrain: bool = True, complete: bool = True) ->
     one solve fails or moves a point (more than :data:`SOLVER_TOLERANCE` of a loop's size),
     the loops are drawn again one at a time, each checked, as before.
     """
+    key = id(sk)
+    _SOLVED.pop(key, None)  # an earlier sketch's, whose id this one may have
     if len(loops) < 2 or not constrain:
         circles: list = []
         return [add_loop(sk, lp, constrain, complete, circles) for lp in loops]
     n_geo, n_con = len(sk.Geometry), len(sk.Constraints)
-    key = id(sk)
     _DEFERRED[key] = []
     try:
         circles = []
@@ -654,13 +655,19 @@ def _try_batch(sk, entries, before, size, record: list | None = None) -> bool:
     return False
 
 
-def _try_many(sk, entries, before, size, record: list | None = None) -> list:
+def _try_many(sk, entries, before, size, record: list | None = None,
+              solved: bool = False) -> list:
     """Add constraints together; keep them when the sketch still solves without moving,
     else split the batch in halves and try each (a few solves for a whole loop, instead of one
-    per constraint). Return the entries left out."""
+    per constraint). Return the entries left out.
+
+    ``solved``: the sketch has been solved since its geometry was last added, so its
+    ``FullyConstrained`` flag describes it (the flag changes only when it is solved: a sketch
+    solved empty says True, and stays so while geometry is added).
+    """
     if not entries:
         return []
-    if not _spend(sk) or _fully_constrained(sk):
+    if not _spend(sk) or (solved and _fully_constrained(sk)):
         # a fully constrained sketch takes no further independent constraint: each would be
         # refused as redundant or conflicting (the octagonal pocket's loops, their junctions
         # fixed by half the completion coordinates, bisected the other half: 19 solves a loop)
@@ -695,14 +702,14 @@ def _try_many(sk, entries, before, size, record: list | None = None) -> list:
     for index in sorted(indices, reverse=True):
         sk.delConstraint(index)
     sk.solve()
-    half = len(entries) // 2
-    return (_try_many(sk, entries[:half], before, size, record)
-            + _try_many(sk, entries[half:], before, size, record))
+    half = len(entries) // 2  # solved just above: the halves may trust the flag
+    return (_try_many(sk, entries[:half], before, size, record, True)
+            + _try_many(sk, entries[half:], before, size, record, True))
 
 
 def _fully_constrained(sk) -> bool:
-    """The sketch's ``FullyConstrained`` flag, which its last :meth:`solve` set (every path
-    here ends in a solve of the constraints it keeps); False where the flag does not exist."""
+    """The sketch's ``FullyConstrained`` flag, which its last :meth:`solve` set; False where
+    the flag does not exist. Trusted only where no geometry came since (``solved``)."""
     return bool(getattr(sk, "FullyConstrained", False))
 
 
@@ -735,11 +742,7 @@ def _at_current_points(sk, entries, tol: float) -> list:
     return out
 
 
-#: Most rounds of :func:`settle_redundant` (each is one solve; two were enough in every case
-#: seen). :func:`_drop_redundant` goes on while each round removes something, up to one round
-#: per constraint of its batch: the solver may name one redundant coordinate a round (the
-#: octagonal pocket's 34 completion coordinates, 24 redundant: 6, 3, 2, then one a round),
-#: and giving up after eight rounds bisected the batch instead, 19 solves a loop.
+#: Most rounds of :func:`_drop_redundant` (each is one solve; two were enough in every case seen).
 MAX_REDUNDANCY_ROUNDS = 8
 
 
@@ -770,9 +773,7 @@ def _drop_redundant(sk, first: int, count: int) -> list | None:
     before = [_signature(c) for c in saved]
     status = -2
     head = before[:first]
-    now = before
-    for _ in range(max(MAX_REDUNDANCY_ROUNDS, count + 1)):
-        n_was = len(now)
+    for _ in range(MAX_REDUNDANCY_ROUNDS):
         sk.autoRemoveRedundants(True)
         now = [_signature(c) for c in sk.Constraints]
         if now[:first] != head:
@@ -786,7 +787,7 @@ def _drop_redundant(sk, first: int, count: int) -> list | None:
                 sk.addConstraint(saved[:first])
             return None
         status = sk.solve()
-        if status != -2 or len(now) == n_was:
+        if status != -2:
             break
     if status != 0:
         return None
@@ -925,8 +926,12 @@ def _draw_here(sk, plan: _Plan, size: float, constrain: bool, complete: bool = F
         # the completion fixes the first vertex too, in its order of preference (the sides'
         # positions first): fixing it here would pin a corner's tangent point instead
         fixed = []
-    dropped = _try_many(sk, plan.dims + fixed, before, size, record)
-    _try_many(sk, extra, before, size, record)
+    # the joins were solved with the loop's geometry in; without joins (a circle) the last
+    # solve may be from before it was added
+    solved = bool(plan.joins)
+    dropped = _try_many(sk, plan.dims + fixed, before, size, record, solved)
+    # the dimensions' batch ends in a solve unless the flag already said fully constrained
+    _try_many(sk, extra, before, size, record, solved or bool(plan.dims + fixed))
     if dropped:
         FreeCAD.Console.PrintLog(
             f"{sk.Label}: {len(dropped)} redundant or conflicting constraints left out: "

@@ -189,7 +189,8 @@ def describe_sets(result, model=None, workers: int = 1) -> None:
     workers : int
         Processes for the sets' descriptions (``parallel.fork_map``, one set a job; the same
         descriptions in the same order for any number): a set's path fits and profiles do
-        not depend on the other sets.
+        not depend on the other sets. An error other than the fits' own (which make the set
+        ``unknown``) comes back from a worker as ``RuntimeError`` naming its job.
 
     Returns
     -------

@@ -649,6 +649,17 @@ class TestOther(ModelCase):
         self.assertEqual(sketch.settled_status(sk2), {"solve": 0, "fully_constrained": True})
         self.assertEqual(len(sk2.Constraints), n)
 
+    def test_a_circle_drawn_after_a_solve_of_the_empty_sketch_is_constrained(self):
+        # the FullyConstrained flag of a sketch solved empty says True until the next solve:
+        # the circle's dimensions must still be tried (it has no joins to solve first)
+        from freecad_pcs.cad import sketch
+
+        sk = self.doc.addObject("Sketcher::SketchObject", "S")
+        self.assertEqual(sk.solve(), 0)
+        sketch.add_loops(sk, [circle_loop((5, 5), 3)])
+        self.assertIn("Radius", [c.Type for c in sk.Constraints])
+        self.assertEqual(sketch.sketch_status(sk), {"solve": 0, "fully_constrained": True})
+
     def test_a_fully_constrained_sketch_is_offered_no_more_constraints(self):
         import Part
 
@@ -670,7 +681,8 @@ class TestOther(ModelCase):
 
         n = len(sk.Constraints)
         extra = [(None, "DistanceX", -1, 1, 0, 1, 1.0), (None, "DistanceY", -1, 1, 2, 2, 20.0)]
-        left = sketch._try_many(Counting(), extra, sketch._endpoints(sk), 40.0)
+        # solved just now (sketch_status): the flag is trusted
+        left = sketch._try_many(Counting(), extra, sketch._endpoints(sk), 40.0, solved=True)
         self.assertEqual(left, extra)
         self.assertEqual((Counting.solves, len(sk.Constraints)), (0, n))
         # one free point: its coordinates are tried (and kept)

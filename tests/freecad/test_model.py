@@ -217,6 +217,13 @@ class TestSolidMeasures(DocumentTestCase):
         volume, area = headless.solid_measures(part)
         self.assertAlmostEqual(volume, part.Volume, delta=1e-9 * part.Volume)
         self.assertAlmostEqual(area, part.Area, delta=1e-9 * part.Area)
+        # a reversed copy is not the same solid for the volume (OCC's is negative)
+        box = Part.makeBox(10, 10, 10)
+        rev = box.reversed()
+        rev.Placement = FreeCAD.Placement(FreeCAD.Vector(50, 0, 0), FreeCAD.Rotation())
+        both = Part.Compound([box, rev])
+        self.assertTrue(box.isPartner(rev))
+        self.assertAlmostEqual(headless.solid_measures(both)[0], both.Volume, delta=1e-6)
         # a loose face beside the solids: the whole shape is measured as OCC measures it
         loose = Part.Compound([Part.makeBox(1, 1, 1), Part.makePlane(2, 2)])
         self.assertEqual(headless.solid_measures(loose), (loose.Volume, loose.Area))
