@@ -722,32 +722,6 @@ def _build_model_guarded(doc, model: dict, mode: str, job: dict, warnings: list)
     return out
 
 
-def solid_measures(shape) -> tuple[float, float]:
-    """``(Volume, Area)`` of ``shape``, each solid integrated once for all its placed copies.
-
-    OCC integrates a shape's volume and area anew at every call, and a copy placed elsewhere
-    (an App::Link of a repeated body: counter.unitsmm's five threaded screws) is the same
-    solid moved: 4.5 s of the counter's report went to integrating the same screw five times
-    over. A shape that is not a compound of solids only (loose faces) is measured whole.
-    """
-    solids = list(shape.Solids)
-    if not solids or len(shape.Faces) != sum(len(s.Faces) for s in solids):
-        return float(shape.Volume), float(shape.Area)
-    seen: list = []  # [(solid, volume, area)], one per distinct solid
-    volume = area = 0.0
-    for solid in solids:
-        for other, v, a in seen:
-            # the same solid moved, the same way out (a reversed copy's volume is negative)
-            if solid.isPartner(other) and solid.Orientation == other.Orientation:
-                break
-        else:
-            v, a = float(solid.Volume), float(solid.Area)
-            seen.append((solid, v, a))
-        volume += v
-        area += a
-    return volume, area
-
-
 def reported_volume(occ: float, tess: float | None) -> tuple[float, str | None]:
     """``(volume, warning or None)`` of the part: OCC's, or its tessellation's when OCC's is
     more than :data:`VOLUME_DISAGREES` below it. A chordal tessellation lies within its
@@ -887,7 +861,7 @@ def _report(job, result, set_objs, built, shape, agree, timings, warnings,
         })
     part = None
     if shape is not None:
-        from freecad_pcs.cad.geometry import shape_box
+        from freecad_pcs.cad.geometry import shape_box, solid_measures
 
         bb = shape_box(shape)
         volume, area = solid_measures(shape)

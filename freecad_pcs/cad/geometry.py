@@ -105,6 +105,32 @@ def shape_box(shape):
         return shape.BoundBox
 
 
+def solid_measures(shape) -> tuple[float, float]:
+    """``(Volume, Area)`` of ``shape``, each solid integrated once for all its placed copies.
+
+    OCC integrates a shape's volume and area anew at every call, and a copy placed elsewhere
+    (an App::Link of a repeated body: counter.unitsmm's five threaded screws) is the same
+    solid moved: 4.5 s of the counter's report went to integrating the same screw five times
+    over. A shape that is not a compound of solids only (loose faces) is measured whole.
+    """
+    solids = list(shape.Solids)
+    if not solids or len(shape.Faces) != sum(len(s.Faces) for s in solids):
+        return float(shape.Volume), float(shape.Area)
+    seen: list = []  # [(solid, volume, area)], one per distinct solid
+    volume = area = 0.0
+    for solid in solids:
+        for other, v, a in seen:
+            # the same solid moved, the same way out (a reversed copy's volume is negative)
+            if solid.isPartner(other) and solid.Orientation == other.Orientation:
+                break
+        else:
+            v, a = float(solid.Volume), float(solid.Area)
+            seen.append((solid, v, a))
+        volume += v
+        area += a
+    return volume, area
+
+
 def to_3d(plane: dict, points2d) -> np.ndarray:
     """Map ``(n, 2)`` profile coordinates to ``(n, 3)`` model coordinates."""
     o, x, y, _ = plane_frame(plane)

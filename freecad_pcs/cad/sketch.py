@@ -328,23 +328,13 @@ def settle_redundant(sk) -> int:
     as independent, whose redundancy test sits on the solver's tolerance). The solver names
     the later constraints in order, so completion coordinates go before dimensions.
     """
+    return _settle(sk, int(sk.solve()))[1]
+
+
+def _settle(sk, code: int) -> tuple[int, int]:
+    """From a solve that said ``code``: while it says -2 (redundant), let the solver remove
+    the redundant constraints and solve again. Returns ``(last code, constraints removed)``."""
     removed = 0
-    for _ in range(MAX_REDUNDANCY_ROUNDS):
-        if sk.solve() != -2:
-            break
-        n = len(sk.Constraints)
-        sk.autoRemoveRedundants(True)
-        if len(sk.Constraints) == n:
-            break
-        removed += n - len(sk.Constraints)
-    return removed
-
-
-def settled_status(sk) -> dict:
-    """:func:`settle_redundant` then :func:`sketch_status`, with one solve where they took
-    two or three: the solve that ended :func:`add_loops` counts when the sketch has not changed
-    since (a whole sketch of 14 loops solves in about 0.18 s)."""
-    code = 0 if _SOLVED.pop(id(sk), None) == _counts(sk) else int(sk.solve())
     for _ in range(MAX_REDUNDANCY_ROUNDS):
         if code != -2:
             break
@@ -352,9 +342,18 @@ def settled_status(sk) -> dict:
         sk.autoRemoveRedundants(True)
         if len(sk.Constraints) == n:
             break
+        removed += n - len(sk.Constraints)
         code = int(sk.solve())
-    flag = getattr(sk, "FullyConstrained", None)
-    return {"solve": code, "fully_constrained": None if flag is None else bool(flag)}
+    return code, removed
+
+
+def settled_status(sk) -> dict:
+    """:func:`settle_redundant` then :func:`sketch_status`, with one solve where they took
+    two or three: the solve that ended :func:`add_loops` counts when the sketch has not changed
+    since (a whole sketch of 14 loops solves in about 0.18 s)."""
+    code = 0 if _SOLVED.pop(id(sk), None) == _counts(sk) else int(sk.solve())
+    code, _ = _settle(sk, code)
+    return _status(sk, code)
 
 
 def sketch_status(sk) -> dict:
@@ -364,7 +363,10 @@ def sketch_status(sk) -> dict:
     over-constrained); ``fully_constrained`` is the sketch's ``FullyConstrained`` flag, which
     ``solve()`` updates on FreeCAD 0.20.2 and 1.0 (None where the property does not exist).
     """
-    code = int(sk.solve())
+    return _status(sk, int(sk.solve()))
+
+
+def _status(sk, code: int) -> dict:
     flag = getattr(sk, "FullyConstrained", None)
     return {"solve": code, "fully_constrained": None if flag is None else bool(flag)}
 

@@ -203,7 +203,7 @@ class TestSolidMeasures(DocumentTestCase):
         import FreeCAD
         import Part
 
-        from freecad_pcs import headless
+        from freecad_pcs.cad.geometry import solid_measures
 
         screw = Part.makeCylinder(2.0, 10.0).fuse(Part.makeSphere(2.5, FreeCAD.Vector(0, 0, 10)))
         copies = []
@@ -214,7 +214,7 @@ class TestSolidMeasures(DocumentTestCase):
             copies.append(c)
         self.assertTrue(copies[1].isPartner(copies[3]))
         part = Part.Compound([Part.makeBox(30, 3, 2)] + copies)
-        volume, area = headless.solid_measures(part)
+        volume, area = solid_measures(part)
         self.assertAlmostEqual(volume, part.Volume, delta=1e-9 * part.Volume)
         self.assertAlmostEqual(area, part.Area, delta=1e-9 * part.Area)
         # a reversed copy is not the same solid for the volume (OCC's is negative)
@@ -223,7 +223,7 @@ class TestSolidMeasures(DocumentTestCase):
         rev.Placement = FreeCAD.Placement(FreeCAD.Vector(50, 0, 0), FreeCAD.Rotation())
         both = Part.Compound([box, rev])
         self.assertTrue(box.isPartner(rev))
-        self.assertAlmostEqual(headless.solid_measures(both)[0], both.Volume, delta=1e-6)
+        self.assertAlmostEqual(solid_measures(both)[0], both.Volume, delta=1e-6)
         # a loose face beside the solids: the whole shape is measured as OCC measures it
         loose = Part.Compound([Part.makeBox(1, 1, 1), Part.makePlane(2, 2)])
-        self.assertEqual(headless.solid_measures(loose), (loose.Volume, loose.Area))
+        self.assertEqual(solid_measures(loose), (loose.Volume, loose.Area))
