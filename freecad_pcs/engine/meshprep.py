@@ -56,6 +56,10 @@ class MeshModel:
         The two faces of each edge; -1 where there is none (open boundary).
     face_map : (m,) int
         Index of the input face each working face comes from.
+    derived : dict
+        Structures built from the arrays above on first use and kept for the model's later
+        stages (the sections' slicing index, the face centres' KD-tree); not compared, not
+        shown. Each holds the arrays it was built from and is rebuilt if they were swapped.
     """
 
     vertices: np.ndarray
@@ -83,6 +87,7 @@ class MeshModel:
     path: str = ""
     warnings: list = field(default_factory=list)
     refined: bool = False
+    derived: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def n_vertices(self) -> int:

@@ -419,9 +419,14 @@ def _residual_directions(model, residual, params, round_no, cancel):
     pts = np.vstack([p for p in residual if len(p)]) if any(len(p) for p in residual) else None
     if pts is None or len(pts) < 20:
         return [], 0
-    cen = model.vertices[model.faces].mean(axis=1)
-    _, near = cKDTree(cen).query(pts, distance_upper_bound=0.03 * model.bbox_diagonal)
-    faces = np.unique(model.face_map[near[near < len(cen)]])  # as input faces (a region of
+    # the face centres' tree, built once for all rounds (seconds at 2M faces)
+    tree = model.derived.get("face_centre_tree")
+    if tree is None or tree[0] is not model.vertices or tree[1] is not model.faces:
+        tree = (model.vertices, model.faces, cKDTree(model.vertices[model.faces].mean(axis=1)))
+        model.derived["face_centre_tree"] = tree
+    n_cen = len(model.faces)
+    _, near = tree[2].query(pts, distance_upper_bound=0.03 * model.bbox_diagonal)
+    faces = np.unique(model.face_map[near[near < n_cen]])  # as input faces (a region of
     if len(faces) < 10:                                          # interest names those)
         return [], int(len(faces))
     n_seeds = int(min(params.residual_seeds, max(10, len(faces) // 2)))

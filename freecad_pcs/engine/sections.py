@@ -56,6 +56,23 @@ class SectionParams:
         return dict(self.__dict__)
 
 
+def slicing_index(model: MeshModel, cell_edges: float = 2.0) -> "SlicingIndex":
+    """The model's :class:`SlicingIndex` for ``cell_edges``, built once and kept on the model.
+
+    The sections stage, the residual rounds of the compose stage and a loft's cap search all
+    slice the same working mesh; building the index (and its batch grid) for each of them cost
+    seconds at 2M faces. The index holds only what the mesh gives (its scratch arrays are
+    checked, not trusted, by every slice), so sharing it changes no section.
+    """
+    key = ("slicing_index", float(cell_edges))
+    idx = model.derived.get(key)
+    if (idx is None or idx.vertices is not model.vertices or idx.faces is not model.faces
+            or idx.normals is not model.smooth_normals):
+        idx = SlicingIndex(model, cell_edges)
+        model.derived[key] = idx
+    return idx
+
+
 class SlicingIndex:
     """Faces bucketed in a uniform grid of cells, so a plane only touches the cells it crosses.
 
@@ -587,7 +604,7 @@ def compute_sections(model: MeshModel, seeds, params: SectionParams | None = Non
     params = params or SectionParams()
     seeds = np.asarray(seeds, dtype=np.int64)
     if index is None:
-        index = SlicingIndex(model, params.cell_edges)
+        index = slicing_index(model, params.cell_edges)
     out: list[Section] = []
     t0 = time.perf_counter()
     if isinstance(index, SlicingIndex) and batched:
@@ -1348,6 +1365,7 @@ def _sections_forked(index, model, seeds, params, progress, cancel, workers) -> 
     n = len(seeds)
     workers = int(min(workers, max(1, n // (FORK_MIN_SEEDS // 2))))
     bounds = np.linspace(0, n, workers + 1).round().astype(int)
+    index.batch_grid()  # built once here, inherited by the children (each built its own)
     _FORK_JOB.update(index=index, model=model, seeds=seeds, params=params)
     children = []
     try:

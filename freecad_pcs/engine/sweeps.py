@@ -300,9 +300,9 @@ def _loft_to_caps(geo, sections, model, params) -> dict:
 def _loft_cap_sections(geo, model, max_steps: int = 64, bisections: int = 12) -> list:
     """(Section, offset beyond the end section) at each end of a straight loft's surface that
     reaches further than its sections (see :func:`_loft_to_caps`)."""
-    from freecad_pcs.engine.sections import SlicingIndex, slice_chain
+    from freecad_pcs.engine.sections import slice_chain, slicing_index
 
-    index = SlicingIndex(model)
+    index = slicing_index(model)
     steps = geo.steps[geo.steps > 1e-9 * max(geo.diag, 1e-300)]
     h = 0.5 * max(float(np.median(steps)) if len(steps) else 0.0, 0.05 * geo.size_med)
     if not h > 0:

@@ -459,3 +459,27 @@ def test_the_engine_runs_on_one_blas_thread_and_gives_the_setting_back():
     assert before  # a BLAS or OpenMP pool is there to limit
     assert seen and all(t == [1] * len(before) for t in seen)
     assert after == before
+
+
+def test_residual_directions_build_the_face_tree_once(sample_cache):
+    # the compose stage's residual rounds look up the faces near the disagreeing points in
+    # one KD-tree of face centres, kept on the model: the second round reuses it and finds
+    # what a model without it finds
+    from freecad_pcs.engine import meshprep
+    from freecad_pcs.engine.pipeline import _residual_directions
+
+    m = meshprep.from_trimesh(sample_cache("box_cylinders", noise=0.001).mesh)
+    rng = np.random.default_rng(3)
+    pts = m.vertices[rng.choice(len(m.vertices), 60, replace=False)]
+    params = AnalysisParams(n_seeds=100, random_state=0)
+    first = _residual_directions(m, [pts[:30], pts[30:]], params, 0, None)
+    tree = m.derived["face_centre_tree"][2]
+    again = _residual_directions(m, [pts], params, 0, None)
+    assert m.derived["face_centre_tree"][2] is tree
+    fresh = _residual_directions(dataclasses.replace(m, derived={}), [pts], params, 0, None)
+    assert first[1] == again[1] == fresh[1] > 10
+    assert len(again[0]) == len(fresh[0]) == len(first[0]) > 0
+    for (d1, s1, w1), (d2, s2, w2) in zip(again[0], fresh[0]):
+        np.testing.assert_array_equal(d1, d2)
+        np.testing.assert_array_equal(w1, w2)
+        assert s1 == s2

@@ -289,3 +289,29 @@ def test_cancel_ends_the_worker_processes(sample_cache):
     with pytest.raises(Cancelled):
         sc.compute_sections(m, seeds, workers=2, cancel=cancel)
     assert not multiprocessing.active_children()
+
+
+def test_slicing_index_is_built_once_and_shared_without_changing_sections(sample_cache):
+    # the sections stage, the compose stage's residual rounds and a loft's cap search share
+    # the model's index: a second batch of seeds through the used index gives what a fresh
+    # index gives, and the index is rebuilt for another cell size or swapped arrays
+    m = meshprep.from_trimesh(sample_cache("box_cylinders", noise=0.001).mesh)
+    idx = sc.slicing_index(m)
+    assert sc.slicing_index(m) is idx and sc.slicing_index(m, 2.0) is idx
+    assert sc.slicing_index(m, 3.0) is not idx
+    sc.compute_sections(m, select_seeds(m, 120, 0))  # uses (and dirties) the shared index
+    assert m.derived[("slicing_index", 2.0)] is idx
+    seeds = select_seeds(m, 90, 7)
+    for workers in (1, 2):
+        shared = sc.compute_sections(m, seeds, workers=workers)
+        fresh = sc.compute_sections(m, seeds, index=sc.SlicingIndex(m), workers=workers)
+        assert len(shared) == len(fresh) > 0
+        for a, b in zip(shared, fresh):
+            np.testing.assert_array_equal(a.points, b.points)
+            np.testing.assert_array_equal(a.normal, b.normal)
+            assert a.closed == b.closed
+    from dataclasses import replace
+
+    moved = replace(m, vertices=m.vertices + 1.0, derived=m.derived)
+    assert sc.slicing_index(moved) is not idx
+    np.testing.assert_array_equal(sc.slicing_index(moved).vertices, m.vertices + 1.0)

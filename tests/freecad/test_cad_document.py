@@ -194,6 +194,52 @@ class TestAnalysis(DocumentTestCase):
         self.assertEqual(len(objects.sets_of(analysis)), len(best))
 
 
+class TestMeshArrays(DocumentTestCase):
+    """``objects.mesh_arrays`` reads a mesh through FreeCAD's binary PLY writer: the same
+    arrays as ``Mesh.Topology``, and ``Topology`` itself where the writer would round."""
+
+    @staticmethod
+    def _topology(mesh):
+        points, facets = mesh.Topology
+        return (np.array([(p.x, p.y, p.z) for p in points], dtype=np.float64).reshape(-1, 3),
+                np.array(facets, dtype=np.int64).reshape(-1, 3))
+
+    def _feature(self, mesh):
+        obj = self.doc.addObject("Mesh::Feature", "M")
+        obj.Mesh = mesh
+        return obj
+
+    def test_same_arrays_as_topology(self):
+        sample = make_sample("tee", noise=0.002)
+        mesh = Mesh.Mesh()
+        mesh.addFacets([[list(map(float, sample.mesh.vertices[i])) for i in tri]
+                        for tri in sample.mesh.faces])
+        for m in (mesh, Mesh.createSphere(3.7, 40), Mesh.createBox(1e-3, 2e3, 0.5)):
+            obj = self._feature(m)
+            fast = objects._arrays_by_ply(obj.Mesh)
+            self.assertIsNotNone(fast)
+            got = objects.mesh_arrays(obj)
+            want = self._topology(obj.Mesh)
+            self.assertGreater(len(want[1]), 10)
+            for a, b in zip(got, want):
+                self.assertEqual(a.dtype, b.dtype)
+                np.testing.assert_array_equal(a, b)
+
+    def test_placed_or_empty_mesh_read_through_topology(self):
+        m = Mesh.createBox(1, 2, 3)
+        m.Placement = FreeCAD.Placement(FreeCAD.Vector(0.1, 0.2, 0.3),
+                                        FreeCAD.Rotation(10, 20, 30))
+        obj = self._feature(m)
+        self.assertIsNone(objects._arrays_by_ply(obj.Mesh))  # the writer would round it
+        got = objects.mesh_arrays(obj)
+        want = self._topology(obj.Mesh)
+        np.testing.assert_array_equal(got[0], want[0])
+        np.testing.assert_array_equal(got[1], want[1])
+        empty = objects.mesh_arrays(self._feature(Mesh.Mesh()))
+        self.assertEqual(empty[0].shape, (0, 3))
+        self.assertEqual(empty[1].shape, (0, 3))
+
+
 class TestSaveReopen(DocumentTestCase):
     def setUp(self):
         super().setUp()
