@@ -117,7 +117,8 @@ class TestAnalysis(DocumentTestCase):
         pretty = json.dumps(json.loads(text), indent=1)
         self.assertEqual(objects.result_to_json(pretty), text)
         with self.assertRaises(ValueError):
-            objects.result_to_json(text.replace('"gauss_fit_error":', '"gauss_fit_error":NaN,"x":', 1))
+            objects.result_to_json(
+                text.replace('"gauss_fit_error":', '"gauss_fit_error":NaN,"x":', 1))
 
     def test_recompute_reruns_only_on_changed_input(self):
         mesh_obj, _ = sample_mesh_feature(self.doc)
