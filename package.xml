@@ -20,6 +20,7 @@
   <depend type="python">scipy</depend>
   <depend type="python">scikit-learn</depend>
   <depend type="python">trimesh</depend>
+  <depend type="python" optional="true">numba</depend>
 
   <content>
     <workbench>

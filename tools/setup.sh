@@ -40,9 +40,15 @@ sys.exit(int(m.version('manifold3d').split('.')[0]) >= 4)" >/dev/null 2>&1; then
     .venv/bin/python -m pip install -q --disable-pip-version-check \
         "trimesh>=4" "manifold3d>=2.5,<4" "pytest>=7"
 fi
+# numba: the optional compiled kernels (freecad_pcs/engine/accel.py); the engine runs its numpy
+# code without it (PCS_NO_NUMBA=1 forces that), and the tests run both
+if ! .venv/bin/python -c "import numba" >/dev/null 2>&1; then
+    echo "setup: pip install numba"
+    .venv/bin/python -m pip install -q --disable-pip-version-check "numba>=0.59"
+fi
 .venv/bin/python - <<'PY'
-import importlib.metadata, numpy, scipy, sklearn, trimesh, matplotlib
+import importlib.metadata, numpy, scipy, sklearn, trimesh, matplotlib, numba
 print(f"setup: ok (numpy {numpy.__version__}, scipy {scipy.__version__}, "
       f"scikit-learn {sklearn.__version__}, trimesh {trimesh.__version__}, "
-      f"manifold3d {importlib.metadata.version('manifold3d')})")
+      f"manifold3d {importlib.metadata.version('manifold3d')}, numba {numba.__version__})")
 PY

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from freecad_pcs.engine.accel import numba_kernels
 from freecad_pcs.engine.meshprep import MeshModel
 from freecad_pcs.engine.types import Section
 
@@ -685,8 +686,13 @@ def _walk(nxt: np.ndarray, start: np.ndarray, limit: np.ndarray):
     return z, z, z, back, count
 
 
-def slice_batch(index: SlicingIndex, P: np.ndarray, N: np.ndarray, chunk_cells: int = 4_000_000):
+def slice_batch(index: SlicingIndex, P: np.ndarray, N: np.ndarray, chunk_cells: int = 4_000_000,
+                compiled: bool = True):
     """:func:`slice_chain` for many planes at once.
+
+    With ``compiled`` (the default) and numba installed, the compiled kernel
+    (:func:`freecad_pcs.engine._kernels.slice_batch`: the same arrays, plane by plane, touching
+    only the cells and faces each plane crosses) runs instead of the numpy code below.
 
     Parameters
     ----------
@@ -706,6 +712,9 @@ def slice_batch(index: SlicingIndex, P: np.ndarray, N: np.ndarray, chunk_cells: 
         Planes whose crossed faces do not link one-to-one (non-manifold edges, inconsistent
         winding): their chain is left empty, the caller slices them one by one.
     """
+    kernels = numba_kernels() if compiled else None
+    if kernels is not None:
+        return kernels.slice_batch(index, P, N)
     B = len(P)
     pn = np.einsum("ij,ij->i", P, N)
     g = index.batch_grid()

@@ -315,3 +315,60 @@ def test_slicing_index_is_built_once_and_shared_without_changing_sections(sample
     moved = replace(m, vertices=m.vertices + 1.0, derived=m.derived)
     assert sc.slicing_index(moved) is not idx
     np.testing.assert_array_equal(sc.slicing_index(moved).vertices, m.vertices + 1.0)
+
+
+def _nonmanifold_tee(sample_cache):
+    """The tee with fins glued on 60 edges: edges of three faces (odd planes)."""
+    mesh = sample_cache("tee", noise=0.001).mesh
+    v, f = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+    rows = np.arange(0, len(f), max(1, len(f) // 60))[:60]
+    a, b = f[rows, 0], f[rows, 1]
+    tip = 0.5 * (v[a] + v[b]) + np.asarray(mesh.face_normals)[rows] * 0.05 * mesh.scale
+    ids = len(v) + np.arange(len(rows))
+    return meshprep.prepare_arrays(np.vstack([v, tip]),
+                                   np.vstack([f, np.stack([a, b, ids], axis=1)]))
+
+
+@pytest.mark.parametrize("name", ["tee", "mug", "box_cylinders", "nonmanifold"])
+def test_compiled_slice_batch_gives_the_numpy_arrays(sample_cache, name):
+    # the numba kernel and the numpy code return the same six arrays, bit for bit, for planes
+    # near seeds (one tilted far), planes missing the mesh and planes through its vertices
+    from freecad_pcs.engine.accel import numba_kernels
+
+    assert numba_kernels() is not None, "numba is installed by make setup"
+    if name == "nonmanifold":
+        m = _nonmanifold_tee(sample_cache)
+    else:
+        m = meshprep.from_trimesh(sample_cache(name, noise=0.001).mesh)
+    index = sc.SlicingIndex(m)
+    p, n = _planes(m, 200)
+    lo, hi = m.vertices.min(axis=0), m.vertices.max(axis=0)
+    p = np.vstack([p, hi + (hi - lo), m.vertices[:30]])  # outside; exactly on vertices
+    n = np.vstack([n, (hi - lo) / np.linalg.norm(hi - lo), n[:30]])
+    a = sc.slice_batch(index, p, n, compiled=False)
+    b = sc.slice_batch(index, p, n, compiled=True)
+    for x, y in zip(a, b):
+        assert x.dtype == y.dtype
+        np.testing.assert_array_equal(x, y)
+    ptr, odd = a[2], a[5]
+    assert ptr[-1] > 1000 and ptr[len(p) - 31] == ptr[len(p) - 30]  # the outside plane: empty
+    assert odd.any() == (name == "nonmanifold")
+
+
+def test_sections_without_numba_are_the_same(sample_cache, monkeypatch):
+    # the sections stage with the kernel and with PCS_NO_NUMBA=1 (the numpy path)
+    from freecad_pcs.engine.accel import numba_kernels
+
+    m = meshprep.from_trimesh(sample_cache("box_cylinders", noise=0.001).mesh)
+    seeds = select_seeds(m, 120, 0)
+    assert numba_kernels() is not None
+    fast = sc.compute_sections(m, seeds)
+    monkeypatch.setenv("PCS_NO_NUMBA", "1")
+    assert numba_kernels() is None
+    slow = sc.compute_sections(m, seeds)
+    assert len(fast) == len(slow) > 100
+    for a, b in zip(fast, slow):
+        np.testing.assert_array_equal(a.points, b.points)
+        np.testing.assert_array_equal(a.normals, b.normals)
+        np.testing.assert_array_equal(a.normal, b.normal)
+        assert a.closed == b.closed and a.iterations == b.iterations
