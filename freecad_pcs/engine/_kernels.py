@@ -229,3 +229,165 @@ def slice_batch(index, P, N):
                         g.coarse_c, g.coarse_h, g.coarse_ptr, g.fine_c, g.fine_h, g.fine_ptr,
                         g.xyz, g.face, g.fv, g.centroid, index.face_edges, index.face_rank,
                         index.vertices, index.normals, len(index._edge_slot), _SLOT_A, _SLOT_B)
+
+
+@njit(cache=True)
+def _loops_faces(d, level, f, fe, faces, ea, eb, V, min_points):
+    """:meth:`freecad_pcs.engine.slices.MeshSlicer.loops_from_distances` with ``faces``:
+    status 1 and the loops' points (node order, per-loop pointers, closed flags), 0 when the
+    plane crosses nothing, -1 when a crossed edge has two successors (the caller's fallback)."""
+    nf = len(faces)
+    e_down = np.empty(nf, dtype=np.int64)
+    e_up = np.empty(nf, dtype=np.int64)
+    h = 0
+    for r in range(nf):
+        face = faces[r]
+        g0 = (d[f[face, 0]] - level) >= 0
+        g1 = (d[f[face, 1]] - level) >= 0
+        g2 = (d[f[face, 2]] - level) >= 0
+        kd = -1
+        ku = -1
+        # edge k runs from vertex k to k + 1: down where k is on the plus side and k + 1 not
+        if g0 and not g1:
+            kd = 0
+        elif g1 and not g2:
+            kd = 1
+        elif g2 and not g0:
+            kd = 2
+        if kd < 0:
+            continue
+        if (not g0) and g1:
+            ku = 0
+        elif (not g1) and g2:
+            ku = 1
+        elif (not g2) and g0:
+            ku = 2
+        e_down[h] = fe[face, kd]
+        e_up[h] = fe[face, ku]
+        h += 1
+    empty_p = np.empty((0, 3))
+    empty_i = np.empty(0, dtype=np.int64)
+    empty_b = np.empty(0, dtype=np.bool_)
+    if h == 0:
+        return 0, empty_p, empty_i, empty_i, empty_b
+    e_down = e_down[:h]
+    e_up = e_up[:h]
+    ids = np.unique(np.concatenate((e_down, e_up)))
+    src = np.searchsorted(ids, e_down)
+    dst = np.searchsorted(ids, e_up)
+    m = len(ids)
+    nxt = np.full(m, -1, dtype=np.int64)
+    indeg = np.zeros(m, dtype=np.int64)
+    outdeg = np.zeros(m, dtype=np.int64)
+    for r in range(h):
+        nxt[src[r]] = dst[r]
+        indeg[dst[r]] += 1
+        outdeg[src[r]] += 1
+    for k in range(m):
+        if indeg[k] > 1 or outdeg[k] > 1:
+            return -1, empty_p, empty_i, empty_i, empty_b
+    pts = np.empty((m, 3))
+    for k in range(m):
+        a = ea[ids[k]]
+        b = eb[ids[k]]
+        da = d[a] - level
+        db = d[b] - level
+        t = da / (da - db)
+        for j in range(3):
+            pts[k, j] = V[a, j] + t * (V[b, j] - V[a, j])
+    seen = np.zeros(m, dtype=np.bool_)
+    order = np.empty(m, dtype=np.int64)
+    pptr = np.zeros(m + 1, dtype=np.int64)
+    pclosed = np.zeros(m, dtype=np.bool_)
+    n_paths = 0
+    used = 0
+    # chains first: start where nothing leads in, then every node in order
+    n_starts = 0
+    for k in range(m):
+        if indeg[k] == 0 and outdeg[k] == 1:
+            n_starts += 1
+    starts = np.empty(n_starts + m, dtype=np.int64)
+    q = 0
+    for k in range(m):
+        if indeg[k] == 0 and outdeg[k] == 1:
+            starts[q] = k
+            q += 1
+    for k in range(m):
+        starts[q] = k
+        q += 1
+    for s0 in starts:
+        if seen[s0]:
+            continue
+        begin = used
+        cur = s0
+        while cur >= 0 and not seen[cur]:
+            seen[cur] = True
+            order[used] = cur
+            used += 1
+            cur = nxt[cur]
+        if used - begin < min_points:
+            used = begin
+            continue
+        pclosed[n_paths] = cur == s0
+        n_paths += 1
+        pptr[n_paths] = used
+    return 1, pts, order[:used].copy(), pptr[:n_paths + 1].copy(), pclosed[:n_paths].copy()
+
+
+def loops_from_faces(slicer, d, level, faces, min_points):
+    """``(loops, chains)`` as ``loops_from_distances(d, min_points, faces, level)`` gives
+    them, or None where that code must run (a crossed edge with two successors)."""
+    status, pts, order, pptr, pclosed = _loops_faces(
+        np.asarray(d, dtype=np.float64), float(level), slicer.f, slicer.face_edges,
+        np.asarray(faces, dtype=np.int64), slicer.edges[:, 0], slicer.edges[:, 1], slicer.v,
+        int(min_points))
+    if status < 0:
+        return None
+    loops, chains = [], []
+    for k in range(len(pclosed)):
+        (loops if pclosed[k] else chains).append(pts[order[pptr[k]:pptr[k + 1]]])
+    return loops, chains
+
+
+@njit(cache=True)
+def _fill_window(allp, lptr, lo0, lo1, st0, st1, i_lo, i_hi, j_lo, j_hi):
+    wu = i_hi - i_lo
+    wv = j_hi - j_lo
+    acc = np.zeros((wu + 1, wv), dtype=np.int64)
+    for L in range(len(lptr) - 1):
+        a = lptr[L]
+        b = lptr[L + 1]
+        for e in range(a, b):
+            nx = e + 1 if e + 1 < b else a
+            y0 = allp[e, 1]
+            y1 = allp[nx, 1]
+            lo_y = min(y0, y1)
+            hi_y = max(y0, y1)
+            # rows whose v lies in [lo_y, hi_y): half-open so shared vertices count once
+            j0 = int(math.ceil((lo_y - lo1) / st1 - 0.5)) - j_lo
+            j1 = int(math.ceil((hi_y - lo1) / st1 - 0.5)) - 1 - j_lo
+            j0 = max(j0, 0)
+            j1 = min(j1, wv - 1)
+            for r in range(j0, j1 + 1):
+                v = lo1 + (float(j_lo + r) + 0.5) * st1
+                s = (v - y0) / (y1 - y0)
+                x = allp[e, 0] + s * (allp[nx, 0] - allp[e, 0])
+                i = int(math.ceil((x - lo0) / st0 - 0.5)) - i_lo
+                i = min(max(i, 0), wu)
+                acc[i, r] += 1
+    mask = np.zeros((wu, wv), dtype=np.bool_)
+    for r in range(wv):
+        c = 0
+        for i in range(wu):
+            c += acc[i, r]
+            mask[i, r] = (c & 1) == 1
+    return mask
+
+
+def fill_window(loops, lo, step, i_lo, i_hi, j_lo, j_hi):
+    """The even-odd window of :meth:`freecad_pcs.engine.slices.Raster.filled`, compiled."""
+    allp = np.ascontiguousarray(np.vstack(loops), dtype=np.float64)
+    lptr = np.zeros(len(loops) + 1, dtype=np.int64)
+    lptr[1:] = np.cumsum([len(p) for p in loops])
+    return _fill_window(allp, lptr, float(lo[0]), float(lo[1]), float(step[0]),
+                        float(step[1]), int(i_lo), int(i_hi), int(j_lo), int(j_hi))

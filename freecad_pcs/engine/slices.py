@@ -22,6 +22,8 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse import csgraph
 
+from freecad_pcs.engine.accel import numba_kernels
+
 
 def frame_of(direction) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """An orthonormal frame ``(e1, e2, n)`` with ``n`` the unit ``direction``, e1 x e2 = n.
@@ -80,13 +82,21 @@ class MeshSlicer:
         return self.loops_from_distances(d, min_points)
 
     def loops_from_distances(self, d, min_points: int = 3, faces=None,
-                             level: float = 0.0) -> tuple[list, list]:
+                             level: float = 0.0, compiled: bool = True) -> tuple[list, list]:
         """As :meth:`loops`, given every vertex's signed distance ``d - level`` to the plane.
 
         ``faces``: indices of faces that include every face the plane crosses (a face is
         crossed when its vertices' ``d - level >= 0`` differ), increasing; only those are
         looked at (the same loops as the whole mesh gives, at the cost of the candidates).
+        With ``faces``, ``compiled`` and numba installed, a compiled kernel gives the same
+        loops (:func:`freecad_pcs.engine._kernels.loops_from_faces`).
         """
+        if faces is not None and compiled:
+            kernels = numba_kernels()
+            if kernels is not None:
+                got = kernels.loops_from_faces(self, d, level, faces, min_points)
+                if got is not None:
+                    return got
         ea, eb = self.edges[:, 0], self.edges[:, 1]
         fe = self.face_edges
         if faces is None:
@@ -244,8 +254,11 @@ class Raster:
         step = ext / shape
         return cls(lo, step, np.zeros(tuple(shape), dtype=bool))
 
-    def filled(self, loops) -> "Raster":
-        """A new raster of the same frame: the even-odd region of ``loops`` ((k, 2) arrays)."""
+    def filled(self, loops, compiled: bool = True) -> "Raster":
+        """A new raster of the same frame: the even-odd region of ``loops`` ((k, 2) arrays).
+
+        With ``compiled`` and numba installed, a compiled kernel fills the loops' window (the
+        same cells: :func:`freecad_pcs.engine._kernels.fill_window`)."""
         nu, nv = self.mask.shape
         loops = [np.asarray(p, dtype=np.float64) for p in loops if len(p) >= 3]
         mask = np.zeros((nu, nv), dtype=bool)
@@ -258,6 +271,11 @@ class Raster:
         j_lo = max(int(np.floor((allp[:, 1].min() - self.lo[1]) / self.step[1])) - 1, 0)
         j_hi = min(int(np.ceil((allp[:, 1].max() - self.lo[1]) / self.step[1])) + 1, nv)
         if i_hi <= i_lo or j_hi <= j_lo:
+            return Raster(self.lo, self.step, mask)
+        kernels = numba_kernels() if compiled else None
+        if kernels is not None:
+            mask[i_lo:i_hi, j_lo:j_hi] = kernels.fill_window(loops, self.lo, self.step, i_lo,
+                                                             i_hi, j_lo, j_hi)
             return Raster(self.lo, self.step, mask)
         wu, wv = i_hi - i_lo, j_hi - j_lo
         vs = self.lo[1] + (np.arange(j_lo, j_hi) + 0.5) * self.step[1]
