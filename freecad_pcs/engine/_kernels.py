@@ -391,3 +391,146 @@ def fill_window(loops, lo, step, i_lo, i_hi, j_lo, j_hi):
     lptr[1:] = np.cumsum([len(p) for p in loops])
     return _fill_window(allp, lptr, float(lo[0]), float(lo[1]), float(step[0]),
                         float(step[1]), int(i_lo), int(i_hi), int(j_lo), int(j_hi))
+
+
+@njit(cache=True)
+def _dot3(R, i, j):
+    return (R[i, 0] * R[j, 0] + R[i, 1] * R[j, 1]) + R[i, 2] * R[j, 2]
+
+
+@njit(cache=True)
+def _cut_chains(dev, nrm, cp, k, s, cl, dev_tol, cj, cos_turn, crease_step, step_scale):
+    """The cut part of :func:`freecad_pcs.engine.sections.cut_and_fit_batch`, chain by chain:
+    the kept nodes (indices into ``nrm``) in their order, per-chain pointers, whether the
+    whole loop is kept closed, whether it could be fitted whole, and whether an open chain
+    was cut. ``dev`` is the numpy code's angle to the plane, chain after chain."""
+    C = len(k)
+    big = np.int64(1) << 40
+    T = 0
+    for c in range(C):
+        T += k[c]
+    sel = np.empty(T, dtype=np.int64)
+    gptr = np.zeros(C + 1, dtype=np.int64)
+    whole = np.zeros(C, dtype=np.bool_)
+    whole_ok = np.zeros(C, dtype=np.bool_)
+    ocut = np.zeros(C, dtype=np.bool_)
+    kmax = 0
+    for c in range(C):
+        kmax = max(kmax, k[c])
+    bad = np.empty(kmax, dtype=np.bool_)
+    jump = np.empty(kmax, dtype=np.bool_)
+    crease = np.empty(kmax, dtype=np.bool_)
+    ad = np.empty(kmax, dtype=np.float64)
+    slotq = np.empty(kmax, dtype=np.int64)
+    used = 0
+    f0 = 0
+    for c in range(C):
+        kc = k[c]
+        n0 = cp[c]
+        sc = s[c]
+        closed = cl[c]
+        # reference angle: the median of the (up to) five points around the start
+        vals = np.empty(5)
+        nval = 0
+        for o5 in range(5):
+            o = sc - 2 + o5
+            if closed:
+                vals[o5] = dev[f0 + o % kc]
+                nval += 1
+            elif o >= 0 and o < kc:
+                vals[o5] = dev[f0 + o]
+                nval += 1
+            else:
+                vals[o5] = np.inf
+        vals.sort()
+        ref = vals[nval // 2]
+        any_bad = False
+        any_jump = False
+        for q in range(kc):
+            bad[q] = abs(dev[f0 + q] - ref) > dev_tol
+            any_bad |= bad[q]
+            jump[q] = q < kc - 1 and _dot3(nrm, n0 + q, n0 + q + 1) < cj
+            any_jump |= jump[q]
+        cosw = _dot3(nrm, n0 + kc - 1, n0)
+        # the jitter: the median step of the angle to the plane
+        for q in range(kc - 1):
+            ad[q] = abs(dev[f0 + q + 1] - dev[f0 + q])
+        jit = 0.0
+        if kc - 1 > 0:
+            srt = np.sort(ad[:kc - 1])
+            jit = srt[(kc - 1) // 2]
+        jitter = 1.4826 * jit / math.sqrt(2.0)
+        step_tol = max(crease_step, step_scale * jitter)
+        for q in range(kc):
+            if closed:
+                im2, im1 = (q - 2) % kc, (q - 1) % kc
+                i1, i2, i3 = (q + 1) % kc, (q + 2) % kc, (q + 3) % kc
+            else:
+                im2, im1 = min(max(q - 2, 0), kc - 1), min(max(q - 1, 0), kc - 1)
+                i1, i2 = min(max(q + 1, 0), kc - 1), min(max(q + 2, 0), kc - 1)
+                i3 = min(max(q + 3, 0), kc - 1)
+            left = (dev[f0 + im2] + dev[f0 + im1] + dev[f0 + q]) / 3.0
+            right = (dev[f0 + i1] + dev[f0 + i2] + dev[f0 + i3]) / 3.0
+            turn = _dot3(nrm, n0 + im2, n0 + i3)
+            crease[q] = kc >= 8 and abs(right - left) > step_tol and turn < cos_turn
+        whole_ok[c] = closed and not any_bad and not any_jump and cosw >= cj
+        if not closed:
+            # stop at the first blocked step on either side of the start
+            end = kc - 1
+            for q in range(sc, kc - 1):
+                if jump[q] or crease[q] or bad[q + 1]:
+                    end = q
+                    break
+            beg = 0
+            for q in range(min(sc, kc - 1) - 1, -1, -1):
+                if jump[q] or crease[q] or bad[q]:
+                    beg = q + 1
+                    break
+            ocut[c] = beg > 0 or end < kc - 1
+            for q in range(beg, end + 1):
+                sel[used] = n0 + q
+                used += 1
+        else:
+            # the run of unblocked steps through the start
+            fst = big
+            lst = -big
+            for q in range(kc):
+                if q < kc - 1:
+                    jc = jump[q]
+                else:
+                    jc = cosw < cj
+                if jc or crease[q] or bad[(q + 1) % kc]:
+                    rel = (q - sc) % kc
+                    fst = min(fst, rel)
+                    lst = max(lst, rel)
+            wh = fst >= big and not any_bad
+            whole[c] = wh
+            if wh:
+                for q in range(kc):
+                    sel[used] = n0 + q
+                    used += 1
+            else:
+                nback = 0 if fst >= big else kc - 1 - lst
+                for q in range(kc):
+                    slotq[q] = -1
+                for q in range(kc):
+                    rel = (q - sc) % kc
+                    if rel <= fst or rel > lst:
+                        slotq[(rel + nback) % kc] = q
+                for key in range(kc):
+                    if slotq[key] >= 0:
+                        sel[used] = n0 + slotq[key]
+                        used += 1
+        gptr[c + 1] = used
+        f0 += kc
+    return sel[:used].copy(), gptr, whole, whole_ok, ocut
+
+
+def cut_chains(dev, nrm, cp, k, s, cl, dev_tol, cj, cos_turn, crease_step, step_scale):
+    """:func:`_cut_chains` with its arguments made contiguous and typed."""
+    return _cut_chains(np.ascontiguousarray(dev, dtype=np.float64),
+                       np.ascontiguousarray(nrm, dtype=np.float64),
+                       np.asarray(cp, dtype=np.int64), np.asarray(k, dtype=np.int64),
+                       np.asarray(s, dtype=np.int64), np.asarray(cl, dtype=np.bool_),
+                       float(dev_tol), float(cj), float(cos_turn), float(crease_step),
+                       float(step_scale))

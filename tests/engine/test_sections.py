@@ -372,3 +372,44 @@ def test_sections_without_numba_are_the_same(sample_cache, monkeypatch):
         np.testing.assert_array_equal(a.normals, b.normals)
         np.testing.assert_array_equal(a.normal, b.normal)
         assert a.closed == b.closed and a.iterations == b.iterations
+
+
+def _open_mug(sample_cache):
+    """The mug with a band of faces taken out: open chains."""
+    mesh = sample_cache("mug", noise=0.002).mesh
+    c = np.asarray(mesh.triangles_center)
+    keep = np.abs(c[:, 0] - np.median(c[:, 0])) > 0.05 * mesh.scale
+    return meshprep.prepare_arrays(np.asarray(mesh.vertices), np.asarray(mesh.faces)[keep])
+
+
+@pytest.mark.parametrize("name", ["tee", "box_cylinders", "nonmanifold", "open"])
+def test_compiled_cut_gives_the_numpy_fit(sample_cache, name):
+    # the compiled cut keeps the same nodes in the same order as the numpy code, so every
+    # field of the fit is the same: loose and tight tolerances (whole loops, loops cut at
+    # creases, open chains cut on both sides)
+    if name == "nonmanifold":
+        m = _nonmanifold_tee(sample_cache)
+    elif name == "open":
+        m = _open_mug(sample_cache)
+    else:
+        m = meshprep.from_trimesh(sample_cache(name, noise=0.002).mesh)
+    index = sc.SlicingIndex(m)
+    p, n = _planes(m, 250, random_state=3)
+    chains = sc.slice_batch(index, p, n, compiled=False)
+    kinds = set()
+    for dev, jump in ((np.radians(10.0), np.radians(150.0)), (np.radians(2.0), np.radians(30.0))):
+        a = sc.cut_and_fit_batch(*chains[:5], n, dev, jump, compiled=False)
+        b = sc.cut_and_fit_batch(*chains[:5], n, dev, jump, compiled=True)
+        for field in ("ok", "closed", "n_new", "spread", "error", "length", "count"):
+            np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+        for x, y in zip(a.nodes, b.nodes):
+            assert (x is None) == (y is None)
+            if x is not None:
+                np.testing.assert_array_equal(x, y)
+        lens = np.diff(chains[2])
+        for j in np.flatnonzero(a.ok):
+            kinds.add((bool(chains[4][j]), bool(a.closed[j]), int(a.count[j]) == int(lens[j])))
+    # whole loops and loops opened at a crease; on the open mug, open chains cut too
+    assert {(True, True, True), (True, False, False)} <= kinds
+    if name == "open":
+        assert (False, False, False) in kinds
