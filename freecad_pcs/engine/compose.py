@@ -382,6 +382,22 @@ MERIDIAN_LIKE = 0.94
 ORBIT = 0.03
 
 
+def shared_counts(index_sets, n: int) -> np.ndarray:
+    """(k, k) int: how many indices each pair of the ``k`` sets of distinct indices in
+    ``0..n-1`` share (``len(np.intersect1d(a, b, assume_unique=True))``), by one membership
+    mask per set instead of a sort per pair (the counter's meridians: 0.75 s of sorts)."""
+    k = len(index_sets)
+    member = np.zeros((k, n), dtype=bool)
+    for a, idx in enumerate(index_sets):
+        member[a, idx] = True
+    out = np.zeros((k, k), dtype=np.int64)
+    for a in range(k):
+        out[a, a] = len(index_sets[a])
+        for b in range(a + 1, k):
+            out[a, b] = out[b, a] = np.count_nonzero(member[a] & member[b])
+    return out
+
+
 class _Direction:
     """Slices and layers of one body along one direction."""
 
@@ -635,7 +651,14 @@ class _Direction:
         sel = self._order[a:b]
         cell = self._cell[sel]
         flat = np.append(raster.mask.ravel(), False)
-        return np.sort(sel[flat[cell]]).astype(np.int64)
+        got = sel[flat[cell]]
+        n = len(self._order)
+        if len(got) * 16 < n:
+            return np.sort(got).astype(np.int64)
+        # many points: their increasing order by a mask over all (the same indices, no sort)
+        mark = np.zeros(n, dtype=bool)
+        mark[got] = True
+        return np.flatnonzero(mark).astype(np.int64)
 
     def candidates(self) -> list[Candidate]:
         p = self.params
@@ -825,10 +848,11 @@ class _Direction:
         # 0.95) but larger
         n_t = len(tried)
         like = np.eye(n_t)
+        shared = shared_counts([t[3] for t in tried], len(rz_pts))
         for a in range(n_t):
             for b in range(a + 1, n_t):
                 ia, ib = tried[a][3], tried[b][3]
-                inter = len(np.intersect1d(ia, ib, assume_unique=True))
+                inter = int(shared[a, b])
                 like[a, b] = like[b, a] = inter / max(len(ia) + len(ib) - inter, 1)
         typical = max(range(n_t), key=lambda k: (round(float(like[k].sum()), 9), tried[k][0]))
         fair = [tried[k] for k in range(n_t) if like[typical, k] >= MERIDIAN_LIKE]

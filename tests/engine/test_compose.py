@@ -1157,3 +1157,29 @@ def test_filled_counts_crossings_as_add_at_did(seed):
     for loops in ([star, hole], [teeth], [star[::3], teeth[::2] * 0.5]):
         got = ras.filled(loops).mask
         assert got.any() and np.array_equal(got, _filled_with_add_at(ras, loops))
+
+
+def test_shared_counts_and_inside_without_sorts():
+    # the meridians' shared grid points by masks give np.intersect1d's counts; a direction's
+    # grid points inside an extrusion come back increasing whether sorted or marked
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(2)
+    n = 5000
+    sets = [np.flatnonzero(rng.random(n) < p) for p in (0.0, 0.01, 0.3, 0.5, 0.9)]
+    got = compose.shared_counts(sets, n)
+    for a in range(len(sets)):
+        for b in range(len(sets)):
+            assert got[a, b] == len(np.intersect1d(sets[a], sets[b], assume_unique=True))
+    t = rng.random(n)
+    order = np.argsort(t, kind="stable")
+    raster = slices.Raster(np.zeros(2), np.ones(2), rng.random((30, 40)) < 0.5)
+    cell = np.where(rng.random(n) < 0.1, -1, rng.integers(0, 30 * 40, n))
+    d = SimpleNamespace(_order=order, _t_sorted=t[order], _cell=cell)
+    for t0, t1 in ((0.2, 0.21), (0.0, 1.0), (0.3, 0.9), (0.5, 0.4)):
+        sel = order[np.searchsorted(t[order], t0, "left"):np.searchsorted(t[order], t1, "right")]
+        flat = np.append(raster.mask.ravel(), False)
+        want = np.sort(sel[flat[cell[sel]]])
+        out = compose._Direction.inside(d, t0, t1, raster)
+        assert out.dtype == np.int64
+        np.testing.assert_array_equal(out, want)
