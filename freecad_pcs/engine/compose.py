@@ -1180,11 +1180,14 @@ def select_features(cands, occ, params: ComposeParams, cost: float | None = None
     out_mesh = sizes - in_mesh
     is_add = np.array([c.role == "add" for c in cands], dtype=bool)
     open_ = sizes > 0
+    # of the mesh and not, outside the model: every point is outside at first; after each
+    # choice only the points that changed side are counted again, through the candidates'
+    # columns (the same integers as the whole product each round: sums of +-1 below 2**24)
+    a = in_mesh.copy()
+    b = out_mesh.copy()
+    member_c = None
     for _ in range(params.max_features):
         cur = inter / union if union else 1.0
-        free = (~state).astype(np.float32)
-        a = np.rint(member @ (occ_f * free)).astype(np.int64)  # of the mesh, outside the model
-        b = np.rint(member @ ((1.0 - occ_f) * free)).astype(np.int64)
         ni = np.where(is_add, inter + a, inter - (in_mesh - a))
         nu = np.where(is_add, union + b, union - (out_mesh - b))
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -1198,7 +1201,17 @@ def select_features(cands, occ, params: ComposeParams, cost: float | None = None
             break
         inter, union = int(ni[ci]), int(nu[ci])
         c = cands[ci]
-        state[c.idx] = c.role == "add"
+        idx = np.asarray(c.idx, dtype=np.int64)
+        before = state[idx]
+        state[idx] = c.role == "add"
+        moved = np.unique(idx[before != state[idx]])
+        if len(moved):
+            if member_c is None:
+                member_c = member.tocsc()
+            sub = member_c[:, moved]
+            sign = np.where(state[moved], -1.0, 1.0).astype(np.float32)  # covered: no longer free
+            a += np.rint(sub @ (occ_f[moved] * sign)).astype(np.int64)
+            b += np.rint(sub @ ((1.0 - occ_f[moved]) * sign)).astype(np.int64)
         seq.append([ci, c.role, float(gain[ci])])
         open_[ci] = False
     # backward: drop features that do not earn their place in the final model
