@@ -618,8 +618,10 @@ def prepare_arrays(vertices, faces, *, path: str = "", max_edge: float | None = 
         warnings.append(f"dropped {stats['duplicate_faces']} duplicate faces")
     diag = float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
     refined = False
+    topo = None  # the edge topology of (v, f), kept when refinement leaves them as they are
     if refine:
-        edges, _, _, _ = edge_topology(f, len(v))
+        topo = edge_topology(f, len(v))
+        edges = topo[0]
         el = np.linalg.norm(v[edges[:, 1]] - v[edges[:, 0]], axis=1)
         target = max_edge if max_edge is not None else diag / 60.0
         if max_edge is None:
@@ -628,8 +630,12 @@ def prepare_arrays(vertices, faces, *, path: str = "", max_edge: float | None = 
             v, f, fmap_local = refine_long_edges(v, f, target)
             fmap = fmap[fmap_local]
             refined = True
-    edges, face_edges, edge_faces, counts = edge_topology(f, len(v))
-    el = np.linalg.norm(v[edges[:, 1]] - v[edges[:, 0]], axis=1)
+            topo = None
+    if topo is None:
+        topo = edge_topology(f, len(v))
+        edges = topo[0]
+        el = np.linalg.norm(v[edges[:, 1]] - v[edges[:, 0]], axis=1)
+    edges, face_edges, edge_faces, counts = topo
     n_boundary = int((counts == 1).sum())
     n_nonmanifold = int((counts > 2).sum())
     if n_boundary:
