@@ -1,6 +1,6 @@
 """Benchmark of the sections stage (issues 2 and 10), never a timed unit test.
 
-    .venv/bin/python benchmarks/bench_sections.py [--quick] [--no-2m]
+    .venv/bin/python benchmarks/bench_sections.py [--quick] [--no-2m] [--only NAME ...]
 
 * rocker-arm.obj and fandisk.obj (900 seeds) from ../shared/data/meshes;
 * generated box_cylinders meshes of about 20k, 200k and 2M faces;
@@ -121,6 +121,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="fewer seeds and baseline seeds")
     ap.add_argument("--no-2m", action="store_true", help="skip the 2M-face mesh")
+    ap.add_argument("--only", nargs="*", help="case names to run (substrings, e.g. 2000k)")
     args = ap.parse_args(argv)
     nb = 10 if args.quick else 30
     ns = 300 if args.quick else 900
@@ -142,6 +143,8 @@ def main(argv=None):
            "PCS / naive slice, 2 processes (wall) |")
     print(hdr)
     print("|" + "---|" * 15, flush=True)
+    if args.only:
+        cases = [c for c in cases if any(o in c[0] for o in args.only)]
     for name, make, seeds, base, per_seed in cases:
         model = make()
         r = run(name, model, seeds, base, per_seed)

@@ -46,6 +46,14 @@ if ! .venv/bin/python -c "import numba" >/dev/null 2>&1; then
     echo "setup: pip install numba"
     .venv/bin/python -m pip install -q --disable-pip-version-check "numba>=0.59"
 fi
+# compile the kernels once here (cached beside them), not at a user's first Analyze; again
+# only when the kernels' source is newer than their cache
+if [ -z "$(find freecad_pcs/engine/__pycache__ -name '_kernels._slice_batch-*.nbi' \
+        -newer freecad_pcs/engine/_kernels.py 2>/dev/null)" ]; then
+    echo "setup: compiling the numba kernels (once)"
+    .venv/bin/python -c "from freecad_pcs.engine.accel import warm_up; warm_up()" \
+        || echo "setup: numba kernels not compiled (the numpy code runs instead)"
+fi
 .venv/bin/python - <<'PY'
 import importlib.metadata, numpy, scipy, sklearn, trimesh, matplotlib, numba
 print(f"setup: ok (numpy {numpy.__version__}, scipy {scipy.__version__}, "

@@ -224,11 +224,12 @@ def _slice_batch(P, N, coarse_c, coarse_h, coarse_ptr, fine_c, fine_h, fine_ptr,
 def slice_batch(index, P, N):
     """:func:`freecad_pcs.engine.sections.slice_batch` compiled (the same six arrays)."""
     g = index.batch_grid()
-    return _slice_batch(np.ascontiguousarray(P, dtype=np.float64),
-                        np.ascontiguousarray(N, dtype=np.float64),
-                        g.coarse_c, g.coarse_h, g.coarse_ptr, g.fine_c, g.fine_h, g.fine_ptr,
-                        g.xyz, g.face, g.fv, g.centroid, index.face_edges, index.face_rank,
-                        index.vertices, index.normals, len(index._edge_slot), _SLOT_A, _SLOT_B)
+    c = np.ascontiguousarray
+    return _slice_batch(c(P, dtype=np.float64), c(N, dtype=np.float64),
+                        c(g.coarse_c), c(g.coarse_h), c(g.coarse_ptr), c(g.fine_c), c(g.fine_h),
+                        c(g.fine_ptr), c(g.xyz), c(g.face), c(g.fv), c(g.centroid),
+                        c(index.face_edges), c(index.face_rank), c(index.vertices),
+                        c(index.normals), len(index._edge_slot), _SLOT_A, _SLOT_B)
 
 
 @njit(cache=True)
@@ -337,10 +338,18 @@ def _loops_faces(d, level, f, fe, faces, ea, eb, V, min_points):
 def loops_from_faces(slicer, d, level, faces, min_points):
     """``(loops, chains)`` as ``loops_from_distances(d, min_points, faces, level)`` gives
     them, or None where that code must run (a crossed edge with two successors)."""
+    arr = getattr(slicer, "_kernel_arrays", None)
+    if arr is None:  # contiguous copies, made once per slicer (one compiled specialization)
+        arr = (np.ascontiguousarray(slicer.f, dtype=np.int64),
+               np.ascontiguousarray(slicer.face_edges, dtype=np.int64),
+               np.ascontiguousarray(slicer.edges[:, 0], dtype=np.int64),
+               np.ascontiguousarray(slicer.edges[:, 1], dtype=np.int64),
+               np.ascontiguousarray(slicer.v, dtype=np.float64))
+        slicer._kernel_arrays = arr
+    f, fe, ea, eb, v = arr
     status, pts, order, pptr, pclosed = _loops_faces(
-        np.asarray(d, dtype=np.float64), float(level), slicer.f, slicer.face_edges,
-        np.asarray(faces, dtype=np.int64), slicer.edges[:, 0], slicer.edges[:, 1], slicer.v,
-        int(min_points))
+        np.ascontiguousarray(d, dtype=np.float64), float(level), f, fe,
+        np.ascontiguousarray(faces, dtype=np.int64), ea, eb, v, int(min_points))
     if status < 0:
         return None
     loops, chains = [], []

@@ -36,3 +36,28 @@ def numba_kernels():
         else:
             _STATE["mod"] = _kernels
     return _STATE["mod"]
+
+
+def warm_up() -> bool:
+    """Compile (or load from the cache) every kernel on a small sphere; True when the kernels
+    are available. ``make setup`` runs it, so that a machine's first Analyze does not pay the
+    compilation (about 14 s for all kernels)."""
+    kernels = numba_kernels()
+    if kernels is None:
+        return False
+    import numpy as np
+    import trimesh
+
+    from freecad_pcs.engine import meshprep
+    from freecad_pcs.engine.sections import compute_sections
+    from freecad_pcs.engine.slices import MeshSlicer, Raster
+
+    sphere = trimesh.creation.icosphere(subdivisions=3)
+    model = meshprep.from_trimesh(sphere)
+    compute_sections(model, np.arange(0, model.n_vertices, max(1, model.n_vertices // 8)))
+    slicer = MeshSlicer(model.vertices, model.faces)
+    loops, _ = slicer.loops_from_distances(model.vertices[:, 2], faces=np.arange(model.n_faces),
+                                           level=0.1)
+    Raster.frame(np.array([-1.0, -1.0]), np.array([1.0, 1.0]), cells=16).filled(
+        [p[:, :2] for p in loops])
+    return True
