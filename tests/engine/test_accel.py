@@ -102,3 +102,11 @@ def test_filled_kernel_matches_numpy():
         cases += bool(b.mask.any())
     assert cases > 40
     assert not frame.filled([], compiled=True).mask.any()
+
+
+def test_warm_up_compiles_every_kernel(monkeypatch):
+    from freecad_pcs.engine.accel import warm_up
+
+    assert warm_up() is True
+    monkeypatch.setenv("PCS_NO_NUMBA", "1")
+    assert warm_up() is False
