@@ -35,8 +35,40 @@ def _grow_f(a, n):
 
 
 @njit(cache=True)
+def _link_last(keys, want, out, tk, tv):
+    """``out[r]``: the last ``r'`` with ``keys[r'] == want[r]``, or -1, through an open-addressing
+    table (``tk``, ``tv``: scratch of a power-of-two size >= 2 * len(keys), ``tk`` all -1; left
+    so again). A table the size of the plane's faces stays in the cache, where a scratch over
+    all edges missed it at every write (1 ms a plane at 2M faces)."""
+    mask = np.int64(len(tk) - 1)
+    mult = np.uint64(11400714819323198485)
+    n = len(keys)
+    slots = np.empty(n, dtype=np.int64)
+    for r in range(n):
+        k = keys[r]
+        h = np.int64((np.uint64(k) * mult) >> np.uint64(20)) & mask
+        while tk[h] != -1 and tk[h] != k:
+            h = (h + 1) & mask
+        tk[h] = k
+        tv[h] = r  # the last write wins
+        slots[r] = h
+    for r in range(len(want)):
+        k = want[r]
+        h = np.int64((np.uint64(k) * mult) >> np.uint64(20)) & mask
+        res = -1
+        while tk[h] != -1:
+            if tk[h] == k:
+                res = tv[h]
+                break
+            h = (h + 1) & mask
+        out[r] = res
+    for r in range(n):  # clear exactly the slots written (probe chains stay whole until now)
+        tk[slots[r]] = -1
+
+
+@njit(cache=True)
 def _slice_batch(P, N, coarse_c, coarse_h, coarse_ptr, fine_c, fine_h, fine_ptr, xyz, gface,
-                 gfv, gcent, face_edges, face_rank, V, VN, n_edges, slot_a, slot_b):
+                 gfv, gcent, sfe, srank, VN, slot_a, slot_b):
     B = P.shape[0]
     ncc = coarse_c.shape[0]
     ptr = np.zeros(B + 1, dtype=np.int64)
@@ -60,8 +92,9 @@ def _slice_batch(P, N, coarse_c, coarse_h, coarse_ptr, fine_c, fine_h, fine_ptr,
     walk_b = np.empty(cap, dtype=np.int64)
     emit_n = np.empty(cap + 2, dtype=np.int64)
     emit_s = np.empty(cap + 2, dtype=np.int64)
-    last_en = np.full(n_edges, -1, dtype=np.int64)
-    last_ex = np.full(n_edges, -1, dtype=np.int64)
+    # the last face entering (leaving) by each edge, through a table sized to the plane
+    tk = np.full(1024, -1, dtype=np.int64)
+    tv = np.empty(1024, dtype=np.int64)
     for b in range(B):
         p0, p1, p2 = P[b, 0], P[b, 1], P[b, 2]
         n0, n1, n2 = N[b, 0], N[b, 1], N[b, 2]
@@ -102,15 +135,14 @@ def _slice_batch(P, N, coarse_c, coarse_h, coarse_ptr, fine_c, fine_h, fine_ptr,
                         sx, se = sa, sb
                     else:
                         sx, se = sb, sa
-                    face = gface[s]
                     c_slot[m] = s
                     c_d[m, 0] = d0
                     c_d[m, 1] = d1
                     c_d[m, 2] = d2
                     c_sx[m] = sx
                     c_se[m] = se
-                    c_ex[m] = face_edges[face, sx]
-                    c_en[m] = face_edges[face, se]
+                    c_ex[m] = sfe[s, sx]
+                    c_en[m] = sfe[s, se]
                     m += 1
         if m == 0:
             ptr[b + 1] = total
@@ -124,17 +156,14 @@ def _slice_batch(P, N, coarse_c, coarse_h, coarse_ptr, fine_c, fine_h, fine_ptr,
             emit_s = np.empty(len(c_slot) + 2, dtype=np.int64)
         # successor: the last face entering by this face's exit edge; predecessor: the last
         # face leaving by its entry edge (the numpy path's scratch keeps the last write)
-        for r in range(m):
-            last_en[c_en[r]] = r
-        for r in range(m):
-            nxt[r] = last_en[c_ex[r]]
-        for r in range(m):
-            last_ex[c_ex[r]] = r
-        for r in range(m):
-            prv[r] = last_ex[c_en[r]]
-        for r in range(m):
-            last_en[c_en[r]] = -1
-            last_ex[c_ex[r]] = -1
+        if len(tk) < 2 * m:
+            size = len(tk)
+            while size < 2 * m:
+                size *= 2
+            tk = np.full(size, -1, dtype=np.int64)
+            tv = np.empty(size, dtype=np.int64)
+        _link_last(c_en[:m], c_ex[:m], nxt, tk, tv)
+        _link_last(c_ex[:m], c_en[:m], prv, tk, tv)
         bad = False
         for r in range(m):
             if nxt[r] >= 0 and prv[nxt[r]] != r:
@@ -156,7 +185,7 @@ def _slice_batch(P, N, coarse_c, coarse_h, coarse_ptr, fine_c, fine_h, fine_ptr,
             dy = gcent[s, 1] - p1
             dz = gcent[s, 2] - p2
             dist = (dx * dx + dy * dy) + dz * dz
-            rk = face_rank[gface[s]]
+            rk = srank[s]
             if best < 0 or dist < bd or (dist == bd and rk < br):
                 best, bd, br = r, dist, rk
         s0 = best
@@ -207,8 +236,10 @@ def _slice_batch(P, N, coarse_c, coarse_h, coarse_ptr, fine_c, fine_h, fine_ptr,
             t = da / (da - db)
             o = total + q
             for j in range(3):
-                pa = V[va, j]
-                pts[o, j] = pa + t * (V[vb, j] - pa)
+                # the vertices' coordinates from the slot's own copy (xyz holds v[f], the same
+                # numbers, read where the face is rather than across the vertex array)
+                pa = xyz[s, 3 * sl + j]
+                pts[o, j] = pa + t * (xyz[s, 3 * sl2 + j] - pa)
                 na = VN[va, j]
                 nrm[o, j] = na + t * (VN[vb, j] - na)
             ln = math.sqrt((nrm[o, 0] * nrm[o, 0] + nrm[o, 1] * nrm[o, 1])
@@ -221,15 +252,26 @@ def _slice_batch(P, N, coarse_c, coarse_h, coarse_ptr, fine_c, fine_h, fine_ptr,
     return pts[:total].copy(), nrm[:total].copy(), ptr, start, closed, odd
 
 
+def prepare_index(index):
+    """The index's batch grid, and its faces' edge ids and ranks in slot order (made once, so
+    that the slicer reads them where it reads the faces)."""
+    g = index.batch_grid()
+    slot = getattr(g, "_kernel_slot", None)
+    if slot is None:
+        slot = (np.ascontiguousarray(index.face_edges[g.face], dtype=np.int64),
+                np.ascontiguousarray(index.face_rank[g.face], dtype=np.int64))
+        g._kernel_slot = slot
+    return g, slot
+
+
 def slice_batch(index, P, N):
     """:func:`freecad_pcs.engine.sections.slice_batch` compiled (the same six arrays)."""
-    g = index.batch_grid()
+    g, slot = prepare_index(index)
     c = np.ascontiguousarray
     return _slice_batch(c(P, dtype=np.float64), c(N, dtype=np.float64),
                         c(g.coarse_c), c(g.coarse_h), c(g.coarse_ptr), c(g.fine_c), c(g.fine_h),
                         c(g.fine_ptr), c(g.xyz), c(g.face), c(g.fv), c(g.centroid),
-                        c(index.face_edges), c(index.face_rank), c(index.vertices),
-                        c(index.normals), len(index._edge_slot), _SLOT_A, _SLOT_B)
+                        slot[0], slot[1], c(index.normals), _SLOT_A, _SLOT_B)
 
 
 @njit(cache=True)

@@ -1390,6 +1390,9 @@ def _sections_forked(index, model, seeds, params, progress, cancel, workers) -> 
     workers = int(min(workers, max(1, n // (FORK_MIN_SEEDS // 2))))
     bounds = np.linspace(0, n, workers + 1).round().astype(int)
     index.batch_grid()  # built once here, inherited by the children (each built its own)
+    kernels = numba_kernels()
+    if kernels is not None:
+        kernels.prepare_index(index)
     _FORK_JOB.update(index=index, model=model, seeds=seeds, params=params)
     children = []
     try:

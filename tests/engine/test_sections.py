@@ -350,6 +350,7 @@ def test_compiled_slice_batch_gives_the_numpy_arrays(sample_cache, name):
     for x, y in zip(a, b):
         assert x.dtype == y.dtype
         np.testing.assert_array_equal(x, y)
+
     ptr, odd = a[2], a[5]
     assert ptr[-1] > 1000 and ptr[len(p) - 31] == ptr[len(p) - 30]  # the outside plane: empty
     assert odd.any() == (name == "nonmanifold")
