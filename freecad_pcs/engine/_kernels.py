@@ -6,7 +6,12 @@ operations where a result depends on it, so the two give the same arrays:
 * :func:`slice_batch` -- :func:`freecad_pcs.engine.sections.slice_batch` plane by plane:
   the plane's coarse and fine cells, its crossed faces in the same (coarse, fine, slot)
   order, their links through the last face entering (leaving) by each edge, the start
-  nearest the plane's point and the chain walked from it.
+  nearest the plane's point and the chain walked from it;
+* :func:`cut_chains` -- the cut of :func:`freecad_pcs.engine.sections.cut_and_fit_batch`
+  (which nodes of each chain are kept, in which order; its angles and fits stay numpy);
+* :func:`loops_from_faces` -- :meth:`freecad_pcs.engine.slices.MeshSlicer.loops_from_distances`
+  over candidate faces (None where a crossed edge has two successors: the numpy fallback);
+* :func:`fill_window` -- the even-odd window of :meth:`freecad_pcs.engine.slices.Raster.filled`.
 """
 
 from __future__ import annotations
