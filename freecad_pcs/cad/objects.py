@@ -235,56 +235,37 @@ def mesh_arrays(mesh_obj) -> tuple[np.ndarray, np.ndarray]:
     return v, f
 
 
-#: The header FreeCAD's mesh writer gives a binary PLY of points and triangles (0.20: "float",
-#: 1.0: "float32"); any other layout is read through ``Topology``.
-_PLY_HEADER = ("ply", "format binary_little_endian 1.0", "element vertex {n}",
-               "property {t} x", "property {t} y", "property {t} z", "element face {m}",
-               "property list uchar int vertex_index", "end_header")
-
-
 def _arrays_by_ply(mesh) -> tuple[np.ndarray, np.ndarray] | None:
-    """``mesh``'s arrays through FreeCAD's own binary PLY writer, or None.
+    """``mesh``'s arrays through FreeCAD's own binary PLY writer and trimesh's reader, or None.
 
     ``mesh.Topology`` makes a ``Vector`` per point and a tuple per facet, then each is read
     back one at a time: 2.3 s for a 2M-face scan, and a reconstruct reads its mesh more than
-    once. The writer copies the kernel's arrays to a file in 0.2 s. The kernel holds its
-    points in single precision, which the file keeps exactly, so the arrays are the same as
-    ``Topology``'s (tested). None, and the caller reads ``Topology``, when the mesh is placed
-    (the writer would apply the placement in single precision) or when the file does not have
-    the expected layout (colours, another writer).
+    once. The writer copies the kernel's arrays to a file in 0.2 s and trimesh reads them back
+    in order in 0.1 s. The kernel holds its points in single precision, which the file keeps
+    exactly, so the arrays are the same as ``Topology``'s (tested). None, and the caller reads
+    ``Topology``, when the mesh is placed (the writer would apply the placement in single
+    precision), or when the file does not give back as many points and triangles.
     """
     import os
     import tempfile
 
     try:
+        import trimesh
+
         if mesh.Matrix != FreeCAD.Matrix():
             return None
         n, m = int(mesh.CountPoints), int(mesh.CountFacets)
         with tempfile.TemporaryDirectory(prefix="pcs-mesh-") as tmp:
             path = os.path.join(tmp, "mesh.ply")
             mesh.write(path, "PLY")
-            with open(path, "rb") as fh:
-                data = fh.read()
-    except Exception:  # noqa: BLE001 - an old FreeCAD, no temporary folder: read Topology
+            got = trimesh.load(path, file_type="ply", process=False, maintain_order=True)
+        v = np.asarray(got.vertices, dtype=np.float64).reshape(-1, 3)
+        f = np.asarray(got.faces, dtype=np.int64).reshape(-1, 3)
+    except Exception:  # noqa: BLE001 - no trimesh, an old FreeCAD, no temporary folder
         return None
-    mark = b"end_header\n"
-    end = data.find(mark)
-    if end < 0:
+    if len(v) != n or len(f) != m:
         return None
-    lines = [ln.strip() for ln in data[:end + len(mark)].decode("ascii", "replace").splitlines()
-             if ln.strip() and not ln.startswith("comment")]
-    layouts = [[h.format(n=n, m=m, t=t) for h in _PLY_HEADER] for t in ("float", "float32")]
-    if lines not in layouts:
-        return None
-    body = end + len(mark)
-    if len(data) != body + 12 * n + 13 * m:
-        return None
-    v = np.frombuffer(data, dtype="<f4", count=3 * n, offset=body).reshape(-1, 3)
-    rec = np.frombuffer(data, dtype=np.dtype([("k", "u1"), ("i", "<i4", (3,))]), count=m,
-                        offset=body + 12 * n)
-    if m and not (rec["k"] == 3).all():
-        return None
-    return v.astype(np.float64), rec["i"].astype(np.int64)
+    return v, f
 
 
 def _input_values(obj) -> dict:

@@ -72,8 +72,8 @@ def _link_last(keys, want, out, tk, tv):
 
 
 @njit(cache=True)
-def _slice_batch(P, N, coarse_c, coarse_h, coarse_ptr, fine_c, fine_h, fine_ptr, xyz, gface,
-                 gfv, gcent, sfe, srank, VN, slot_a, slot_b):
+def _slice_batch(P, N, coarse_c, coarse_h, coarse_ptr, fine_c, fine_h, fine_ptr, xyz, gfv,
+                 gcent, sfe, srank, VN, slot_a, slot_b):
     B = P.shape[0]
     ncc = coarse_c.shape[0]
     ptr = np.zeros(B + 1, dtype=np.int64)
@@ -275,7 +275,7 @@ def slice_batch(index, P, N):
     c = np.ascontiguousarray
     return _slice_batch(c(P, dtype=np.float64), c(N, dtype=np.float64),
                         c(g.coarse_c), c(g.coarse_h), c(g.coarse_ptr), c(g.fine_c), c(g.fine_h),
-                        c(g.fine_ptr), c(g.xyz), c(g.face), c(g.fv), c(g.centroid),
+                        c(g.fine_ptr), c(g.xyz), c(g.fv), c(g.centroid),
                         slot[0], slot[1], c(index.normals), _SLOT_A, _SLOT_B)
 
 

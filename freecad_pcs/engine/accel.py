@@ -5,9 +5,9 @@ setup`` installs it, and without it (or with ``PCS_NO_NUMBA=1`` in the environme
 caller runs its numpy path. A kernel gives the same arrays as that path, bit for bit, which
 the tests check on both paths.
 
-The kernels are compiled on their first call and cached beside this file (or in numba's
-user cache folder where this folder is read-only), so only a machine's first run pays the
-compilation (a few seconds); importing numba costs about 0.25 s, and it is imported only
+The kernels are compiled once (about 14 s for all; ``make setup`` does it through
+:func:`warm_up`) and cached beside them, or in numba's user cache folder where this folder is
+read-only. Importing numba costs about 0.25 s and loading the kernels about 0.1 s; both happen
 when a kernel is first asked for.
 """
 

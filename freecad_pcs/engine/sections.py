@@ -991,6 +991,98 @@ def _fit_groups(pts, nrm, sel, gptr, gclosed, gn):
     return ok, n_new, spread, err, length, centred
 
 
+def _cut_chains_numpy(R, dev, node, cid, k, s, cl, dev_tol, jump_tol, crease_step,
+                      crease_turn):
+    """The cut of :func:`cut_and_fit_batch` in numpy (what
+    :func:`freecad_pcs.engine._kernels.cut_chains` computes): the kept nodes in their order,
+    per-chain pointers, whether each loop is kept whole and closed, whether it could be fitted
+    whole, and whether an open chain was cut."""
+    C = len(k)
+    T = len(node)
+    q = node - np.repeat(node[np.cumsum(k) - k], k)  # position in the chain
+    kk = k[cid]
+    clc = cl[cid]
+    # reference angle: the median of the (up to) five points around the start
+    o = s[:, None] + np.arange(-2, 3)[None, :]
+    wval = np.where(cl[:, None], True, (o >= 0) & (o < k[:, None]))
+    oi = np.where(cl[:, None], o % k[:, None], np.clip(o, 0, k[:, None] - 1))
+    vals = np.where(wval, dev[(np.cumsum(k) - k)[:, None] + oi], np.inf)
+    vals.sort(axis=1)
+    ref = vals[np.arange(C), wval.sum(axis=1) // 2]
+    bad = np.abs(dev - ref[cid]) > dev_tol
+    cj = np.cos(jump_tol)
+    notlast = q < kk - 1
+    cosj = np.zeros(T)
+    cosj[:-1] = (R[:-1] * R[1:]).sum(axis=1)
+    jump = notlast & (cosj < cj)
+    first = np.cumsum(k) - k
+    lastn = first + k - 1
+    cosw = (R[lastn] * R[first]).sum(axis=1)
+    # crease: the angle to the plane steps across a few points while the normal turns
+    base = (first)[cid]
+
+    def at(off):
+        j = q + off
+        j = np.where(clc, j % kk, np.clip(j, 0, kk - 1))
+        return base + j
+
+    left = (dev[at(-2)] + dev[at(-1)] + dev) / 3.0
+    right = (dev[at(1)] + dev[at(2)] + dev[at(3)]) / 3.0
+    turn = (R[at(-2)] * R[at(3)]).sum(axis=1)
+    ad = np.abs(dev[1:] - dev[:-1])
+    nl = np.flatnonzero(notlast[:-1])
+    adv = ad[nl]
+    adc = cid[nl]
+    order = np.lexsort((adv, adc))
+    km1 = k - 1
+    aoff = np.cumsum(km1) - km1
+    pick = aoff + km1 // 2
+    jit = np.zeros(C)
+    has = km1 > 0
+    jit[has] = adv[order][pick[has]]
+    jitter = 1.4826 * jit / np.sqrt(2.0)
+    step_tol = np.maximum(crease_step, 4.0 * np.sqrt(2.0 / 3.0) * jitter)
+    crease = ((kk >= 8) & (np.abs(right - left) > step_tol[cid])
+              & (turn < np.cos(crease_turn)))
+    any_bad = np.add.reduceat(bad.astype(np.int64), first) > 0
+    any_jump = np.add.reduceat(jump.astype(np.int64), first) > 0
+    whole_ok = cl & ~any_bad & ~any_jump & (cosw >= cj)
+    big = np.int64(1 << 40)
+    # open chains: stop at the first blocked step on either side of the start
+    jo = jump | (crease & notlast)
+    nxt_bad = np.zeros(T, dtype=bool)
+    nxt_bad[:-1] = bad[1:]
+    blocked_o = notlast & (jo | nxt_bad)
+    blocked_b = notlast & (jo | bad)
+    sc = s[cid]
+    first_ptr = np.append(first, T)
+    end = np.minimum(_seg_first(blocked_o & (q >= sc), q, first_ptr, big), k - 1)
+    beg = -_seg_first(blocked_b & (q < sc), -q, first_ptr, big)  # max q < s, or -big
+    beg = np.where(beg < 0, 0, beg + 1)
+    # closed chains: the run of unblocked steps through the start
+    wrapj = np.zeros(T, dtype=bool)
+    wrapj[lastn] = cosw < cj
+    jc = np.where(notlast, jump, wrapj) | crease
+    nb = bad[base + (q + 1) % kk]
+    blocked_c = jc | nb
+    rel = (q - sc) % kk
+    fst = _seg_first(blocked_c, rel, first_ptr, big)
+    lst = -_seg_first(blocked_c, -rel, first_ptr, big)
+    whole = cl & (fst >= big) & ~any_bad  # nothing blocked: the whole loop, closed
+    nback = np.where(fst >= big, 0, k - 1 - lst)
+    ocut = ~cl & ((beg > 0) | (end < k - 1))
+    # kept nodes and their order
+    keep_open = ~clc & (q >= beg[cid]) & (q <= end[cid])
+    keep_cl = clc & (whole[cid] | (rel <= fst[cid]) | (rel > lst[cid]))
+    keep = keep_open | keep_cl
+    okey = np.where(clc & ~whole[cid], (rel + nback[cid]) % kk, q)
+    ki = np.flatnonzero(keep)
+    ko = ki[np.lexsort((okey[ki], cid[ki]))]
+    glen = np.bincount(cid[ko], minlength=C)
+    gptr = np.concatenate([[0], np.cumsum(glen)])
+    return node[ko], gptr, whole, whole_ok, ocut
+
+
 def cut_and_fit_batch(pts, nrm, ptr, start, closed, N, dev_tol, jump_tol,
                       crease_step=np.radians(3.0), crease_turn=np.radians(20.0),
                       compiled: bool = True) -> _BatchFit:
@@ -1034,101 +1126,19 @@ def cut_and_fit_batch(pts, nrm, ptr, start, closed, N, dev_tol, jump_tol,
     T = int(k.sum())
     cid = np.repeat(np.arange(C), k)
     node = np.repeat(cp, k) + (np.arange(T) - np.repeat(np.cumsum(k) - k, k))
-    q = node - cp[cid]  # position in the chain
     R = nrm[node]
-    kk = k[cid]
-    clc = cl[cid]
     dev = np.arcsin(np.clip((R * n[cid]).sum(axis=1), -1.0, 1.0))
     kernels = numba_kernels() if compiled else None
-    if kernels is not None:
-        # the compiled cut: the same kept nodes, in the same order
-        first = np.cumsum(k) - k
+    if kernels is not None:  # the same kept nodes, in the same order
         sel, gptr, whole, whole_ok, ocut = kernels.cut_chains(
             dev, nrm, cp, k, s, cl, dev_tol, np.cos(jump_tol), np.cos(crease_turn), crease_step,
             4.0 * np.sqrt(2.0 / 3.0))
-        glen = np.diff(gptr)
-        gclosed = whole.copy()
     else:
-        # reference angle: the median of the (up to) five points around the start
-        o = s[:, None] + np.arange(-2, 3)[None, :]
-        wval = np.where(cl[:, None], True, (o >= 0) & (o < k[:, None]))
-        oi = np.where(cl[:, None], o % k[:, None], np.clip(o, 0, k[:, None] - 1))
-        vals = np.where(wval, dev[(np.cumsum(k) - k)[:, None] + oi], np.inf)
-        vals.sort(axis=1)
-        ref = vals[np.arange(C), wval.sum(axis=1) // 2]
-        bad = np.abs(dev - ref[cid]) > dev_tol
-        cj = np.cos(jump_tol)
-        notlast = q < kk - 1
-        cosj = np.zeros(T)
-        cosj[:-1] = (R[:-1] * R[1:]).sum(axis=1)
-        jump = notlast & (cosj < cj)
-        first = np.cumsum(k) - k
-        lastn = first + k - 1
-        cosw = (R[lastn] * R[first]).sum(axis=1)
-        # crease: the angle to the plane steps across a few points while the normal turns
-        base = (first)[cid]
-
-        def at(off):
-            j = q + off
-            j = np.where(clc, j % kk, np.clip(j, 0, kk - 1))
-            return base + j
-
-        left = (dev[at(-2)] + dev[at(-1)] + dev) / 3.0
-        right = (dev[at(1)] + dev[at(2)] + dev[at(3)]) / 3.0
-        turn = (R[at(-2)] * R[at(3)]).sum(axis=1)
-        ad = np.abs(dev[1:] - dev[:-1])
-        nl = np.flatnonzero(notlast[:-1])
-        adv = ad[nl]
-        adc = cid[nl]
-        order = np.lexsort((adv, adc))
-        km1 = k - 1
-        aoff = np.cumsum(km1) - km1
-        pick = aoff + km1 // 2
-        jit = np.zeros(C)
-        has = km1 > 0
-        jit[has] = adv[order][pick[has]]
-        jitter = 1.4826 * jit / np.sqrt(2.0)
-        step_tol = np.maximum(crease_step, 4.0 * np.sqrt(2.0 / 3.0) * jitter)
-        crease = ((kk >= 8) & (np.abs(right - left) > step_tol[cid])
-                  & (turn < np.cos(crease_turn)))
-        any_bad = np.add.reduceat(bad.astype(np.int64), first) > 0
-        any_jump = np.add.reduceat(jump.astype(np.int64), first) > 0
-        whole_ok = cl & ~any_bad & ~any_jump & (cosw >= cj)
-        big = np.int64(1 << 40)
-        # open chains: stop at the first blocked step on either side of the start
-        jo = jump | (crease & notlast)
-        nxt_bad = np.zeros(T, dtype=bool)
-        nxt_bad[:-1] = bad[1:]
-        blocked_o = notlast & (jo | nxt_bad)
-        blocked_b = notlast & (jo | bad)
-        sc = s[cid]
-        first_ptr = np.append(first, T)
-        end = np.minimum(_seg_first(blocked_o & (q >= sc), q, first_ptr, big), k - 1)
-        beg = -_seg_first(blocked_b & (q < sc), -q, first_ptr, big)  # max q < s, or -big
-        beg = np.where(beg < 0, 0, beg + 1)
-        # closed chains: the run of unblocked steps through the start
-        wrapj = np.zeros(T, dtype=bool)
-        wrapj[lastn] = cosw < cj
-        jc = np.where(notlast, jump, wrapj) | crease
-        nb = bad[base + (q + 1) % kk]
-        blocked_c = jc | nb
-        rel = (q - sc) % kk
-        fst = _seg_first(blocked_c, rel, first_ptr, big)
-        lst = -_seg_first(blocked_c, -rel, first_ptr, big)
-        whole = cl & (fst >= big) & ~any_bad  # nothing blocked: the whole loop, closed
-        nback = np.where(fst >= big, 0, k - 1 - lst)
-        ocut = ~cl & ((beg > 0) | (end < k - 1))
-        # kept nodes and their order
-        keep_open = ~clc & (q >= beg[cid]) & (q <= end[cid])
-        keep_cl = clc & (whole[cid] | (rel <= fst[cid]) | (rel > lst[cid]))
-        keep = keep_open | keep_cl
-        okey = np.where(clc & ~whole[cid], (rel + nback[cid]) % kk, q)
-        ki = np.flatnonzero(keep)
-        ko = ki[np.lexsort((okey[ki], cid[ki]))]
-        glen = np.bincount(cid[ko], minlength=C)
-        gptr = np.concatenate([[0], np.cumsum(glen)])
-        gclosed = whole.copy()
-        sel = node[ko]
+        sel, gptr, whole, whole_ok, ocut = _cut_chains_numpy(
+            R, dev, node, cid, k, s, cl, dev_tol, jump_tol, crease_step, crease_turn)
+    first = np.cumsum(k) - k
+    glen = np.diff(gptr)
+    gclosed = whole.copy()
     a_ok, a_n, a_sp, a_err, a_len, _ = _fit_groups(pts, nrm, sel, gptr, gclosed, n)
     # a loop cut only at creases is also fitted whole
     cut = (cl & ~whole) | ocut

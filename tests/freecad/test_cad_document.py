@@ -196,8 +196,9 @@ class TestAnalysis(DocumentTestCase):
 
 
 class TestMeshArrays(DocumentTestCase):
-    """``objects.mesh_arrays`` reads a mesh through FreeCAD's binary PLY writer: the same
-    arrays as ``Mesh.Topology``, and ``Topology`` itself where the writer would round."""
+    """``objects.mesh_arrays`` reads a mesh through FreeCAD's binary PLY writer and trimesh's
+    reader: the same arrays as ``Mesh.Topology``, and ``Topology`` itself where the writer
+    would round."""
 
     @staticmethod
     def _topology(mesh):
