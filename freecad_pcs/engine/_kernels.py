@@ -382,18 +382,25 @@ def _loops_faces(d, level, f, fe, faces, ea, eb, V, min_points):
     return 1, pts, order[:used].copy(), pptr[:n_paths + 1].copy(), pclosed[:n_paths].copy()
 
 
-def loops_from_faces(slicer, d, level, faces, min_points):
-    """``(loops, chains)`` as ``loops_from_distances(d, min_points, faces, level)`` gives
-    them, or None where that code must run (a crossed edge with two successors)."""
+def slicer_arrays(slicer):
+    """The slicer's arrays as :func:`loops_from_faces` takes them: contiguous copies, made
+    once per slicer (one compiled specialization). Made before forking workers, the workers
+    share them instead of each making its own (170 MB at 2M faces)."""
     arr = getattr(slicer, "_kernel_arrays", None)
-    if arr is None:  # contiguous copies, made once per slicer (one compiled specialization)
+    if arr is None:
         arr = (np.ascontiguousarray(slicer.f, dtype=np.int64),
                np.ascontiguousarray(slicer.face_edges, dtype=np.int64),
                np.ascontiguousarray(slicer.edges[:, 0], dtype=np.int64),
                np.ascontiguousarray(slicer.edges[:, 1], dtype=np.int64),
                np.ascontiguousarray(slicer.v, dtype=np.float64))
         slicer._kernel_arrays = arr
-    f, fe, ea, eb, v = arr
+    return arr
+
+
+def loops_from_faces(slicer, d, level, faces, min_points):
+    """``(loops, chains)`` as ``loops_from_distances(d, min_points, faces, level)`` gives
+    them, or None where that code must run (a crossed edge with two successors)."""
+    f, fe, ea, eb, v = slicer_arrays(slicer)
     status, pts, order, pptr, pclosed = _loops_faces(
         np.ascontiguousarray(d, dtype=np.float64), float(level), f, fe,
         np.ascontiguousarray(faces, dtype=np.int64), ea, eb, v, int(min_points))

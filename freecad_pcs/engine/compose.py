@@ -49,6 +49,7 @@ from scipy import sparse
 from scipy.sparse import csgraph
 
 from freecad_pcs.engine import occupancy
+from freecad_pcs.engine.accel import numba_kernels
 from freecad_pcs.engine.parallel import fork_map
 from freecad_pcs.engine.slices import (MeshSlicer, Raster, contour_loops, frame_of, loop_area,
                                        self_intersects, to_2d)
@@ -149,7 +150,7 @@ def _unit(v):
 
 
 def candidate_directions(normals, areas, extra=(), max_directions: int = 4,
-                         max_extra: int = 4) -> list[dict]:
+                         max_extra: int = 4, memo: dict | None = None) -> list[dict]:
     """Extrusion / revolution directions, best first: ``[{"d": (3,), "score", "source"}]``.
 
     The ``max_directions`` best of the mesh's own evidence (the largest clusters of face
@@ -157,7 +158,51 @@ def candidate_directions(normals, areas, extra=(), max_directions: int = 4,
     ``max_extra`` of ``extra`` (``(direction, source)`` pairs: the PCS sets' extrusion
     directions and revolve axes, the sections of a residual region) that are new.
     Score = share of the area whose normals are along ``d`` (caps) or across it (walls).
+
+    ``memo``: a dict kept for the same ``normals`` and ``areas`` (a body over the residual
+    rounds): the mesh's own directions are found once (2.7 s a call at 2M faces), only the
+    ``extra`` ones are added at each call (the same list as without it).
     """
+    key = ("own directions", int(max_directions))
+    if memo is not None and key in memo:
+        n, a, total, own_out = memo[key]
+    else:
+        n, a, total, own_out = _own_directions(normals, areas, max_directions)
+        if memo is not None:
+            memo[key] = (n, a, total, own_out)
+    out = [dict(o) for o in own_out]  # the extras may add to a source
+    added = 0
+    for d, src in extra:
+        if added >= max_extra:
+            break
+        added += int(_add_direction(out, np.asarray(d, dtype=float), src, n, a, total))
+    return out
+
+
+def _direction_score(d, n, a, total) -> float:
+    c = np.abs(n @ d)
+    return float(a[(c > np.cos(np.radians(3))) | (c < np.sin(np.radians(3)))].sum() / total)
+
+
+def _add_direction(out, d, src, n, a, total) -> bool:
+    """Append ``d`` (from ``src``) to ``out`` unless it is within 4 degrees of one there (then
+    ``src`` joins that one's source); True when appended."""
+    d = _unit(d)
+    if not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
+        return False
+    d = _canonical_sign(d)
+    dup = [o for o in out if abs(o["d"] @ d) > np.cos(np.radians(4))]
+    if dup:
+        if src not in dup[0]["source"]:
+            dup[0]["source"] += ", " + src
+        return False
+    out.append({"d": d, "score": _direction_score(d, n, a, total), "source": src})
+    return True
+
+
+def _own_directions(normals, areas, max_directions: int):
+    """``(normals, areas, total area, directions)``: the finite normals of positive area and
+    the mesh's own directions of :func:`candidate_directions` (before any extra)."""
     n = np.asarray(normals, dtype=np.float64)
     a = np.asarray(areas, dtype=np.float64)
     ok = np.isfinite(n).all(axis=1) & (a > 0)
@@ -185,39 +230,16 @@ def candidate_directions(normals, areas, extra=(), max_directions: int = 4,
     scatter = (n * a[:, None]).T @ n
     w, vecs = np.linalg.eigh(scatter)
     cands.append((vecs[:, 0], "great circle"))
-
-    def score_of(d):
-        c = np.abs(n @ d)
-        return float(a[(c > np.cos(np.radians(3))) | (c < np.sin(np.radians(3)))].sum() / total)
-
-    def add(out, d, src):
-        d = _unit(d)
-        if not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
-            return False
-        d = _canonical_sign(d)
-        dup = [o for o in out if abs(o["d"] @ d) > np.cos(np.radians(4))]
-        if dup:
-            if src not in dup[0]["source"]:
-                dup[0]["source"] += ", " + src
-            return False
-        out.append({"d": d, "score": score_of(d), "source": src})
-        return True
-
     # the great circle's axis always gets a place: a cone's or a taper's walls make one angle
     # with it, not a right angle, so the score (along / across) undervalues it
     great = cands.pop()
     own = []
     for d, src in cands:
-        add(own, d, src)
+        _add_direction(own, d, src, n, a, total)
     own.sort(key=lambda o: -o["score"])
     out = own[:max(1, max_directions - 1)]
-    add(out, *great)
-    added = 0
-    for d, src in extra:
-        if added >= max_extra:
-            break
-        added += int(add(out, np.asarray(d, dtype=float), src))
-    return out
+    _add_direction(out, *great, n, a, total)
+    return n, a, total, out
 
 
 def _cluster_scores(c, n, a, block: int = 250_000) -> np.ndarray:
@@ -381,6 +403,10 @@ MERIDIAN_LIKE = 0.94
 #: profile is offered beside the meridian's.
 ORBIT = 0.03
 
+#: Span classes of a direction's face index (:meth:`_Direction._index_spans`): each class's
+#: spans are up to this many times the previous class's.
+SPAN_CLASS_RATIO = 4.0
+
 
 def shared_counts(index_sets, n: int) -> np.ndarray:
     """(k, k) int: how many indices each pair of the ``k`` sets of distinct indices in
@@ -435,18 +461,32 @@ class _Direction:
         return state
 
     def _index_spans(self, short: float) -> None:
+        """Index the faces by span class: spans up to ``short``, then up to 4, 16, ...
+        times it (``_long``: the faces beyond ``short``), each class sorted by its lower end,
+        so a slice looks at a window a span wide in every class. (All faces beyond ``short``
+        every time, as before, was 20,000 a slice at 2M faces: 3.5 s of the stage.)"""
         self._short = short
-        long = self._fmax - self._fmin > short
-        self._long = np.flatnonzero(long)
-        rest = np.flatnonzero(~long)
-        self._by_min = rest[np.argsort(self._fmin[rest], kind="stable")]
-        self._min_sorted = self._fmin[self._by_min]
+        span = self._fmax - self._fmin
+        self._long = np.flatnonzero(span > short)
+        cls = np.zeros(len(span), dtype=np.int64)
+        if len(self._long):
+            cls[self._long] = 1 + np.floor(
+                np.log(span[self._long] / short) / np.log(SPAN_CLASS_RATIO)).astype(np.int64)
+        self._classes = []
+        for k in np.unique(cls):
+            members = np.flatnonzero(cls == k)
+            by_min = members[np.argsort(self._fmin[members], kind="stable")]
+            # the class's widest span (all of its faces are within it)
+            width = float(span[members].max())
+            self._classes.append((width, by_min, self._fmin[by_min]))
 
     def _crossing_faces(self, t) -> np.ndarray:
-        """Increasing indices of faces holding every face the plane at ``t`` crosses
-        (``fmin < t <= fmax``)."""
-        i0, i1 = np.searchsorted(self._min_sorted, [t - 2 * self._short, t], side="left")
-        cand = np.concatenate([self._by_min[i0:i1], self._long])
+        """Increasing indices of the faces the plane at ``t`` crosses (``fmin < t <= fmax``)."""
+        parts = []
+        for width, by_min, min_sorted in self._classes:
+            i0, i1 = np.searchsorted(min_sorted, [t - 2 * width, t], side="left")
+            parts.append(by_min[i0:i1])
+        cand = np.concatenate(parts) if len(parts) != 1 else parts[0]
         cand = cand[(self._fmin[cand] < t) & (self._fmax[cand] >= t)]
         cand.sort()
         return cand
@@ -1150,14 +1190,61 @@ def _feature_costs(v, f, groups, params: ComposeParams) -> list[float]:
 
 #: Most a small body's feature cost is raised (:func:`_feature_costs`).
 SMALL_BODY_COST = 10.0
-#: Above this many faces (all bodies) the compose stage runs in one process.
-PARALLEL_MAX_FACES = 600_000
+#: Above this many faces (all bodies) the compose stage runs in one process. At 2M faces two
+#: workers leave the run's peak memory where it was (2.67 against 2.69 GB of PSS: the peak is
+#: at the end of the stage, in the parent) and save a quarter of the stage.
+PARALLEL_MAX_FACES = 2_500_000
 
 
-def select_features(cands, occ, params: ComposeParams, cost: float | None = None):
+class _Block:
+    """A run of candidates' grid points by point: ``columns`` (candidates x grid points, a 1
+    per point inside, CSC: a point's candidates are its column) and each candidate's points
+    inside the mesh (``in_mesh``) and in all (``sizes``)."""
+
+    def __init__(self, cands, occ_f):
+        self.idx = [c.idx for c in cands]  # kept: the memo checks they are the same arrays
+        self.sizes = np.array([len(i) for i in self.idx], dtype=np.int64)
+        member = sparse.csr_matrix(
+            (np.ones(int(self.sizes.sum()), dtype=np.float32),
+             np.concatenate([np.asarray(i, dtype=np.int32) for i in self.idx])
+             if len(self.idx) else np.zeros(0, dtype=np.int32),
+             np.concatenate([[0], np.cumsum(self.sizes)])), shape=(len(self.idx), len(occ_f)))
+        self.in_mesh = np.rint(member @ occ_f).astype(np.int64)  # sums of ones below 2**24
+        self.columns = member.tocsc()
+
+    def holds(self, cands) -> bool:
+        return len(cands) == len(self.idx) and all(c.idx is i for c, i in zip(cands, self.idx))
+
+
+def _blocks(cands, occ_f, runs, memo):
+    """``[(first candidate, _Block)]`` covering ``cands``: ``runs`` is ``[(key or None,
+    count)]`` of consecutive candidates (a direction's, kept over the residual rounds); a
+    keyed run's block is made once per ``memo`` (the rocker arm's selections rebuilt the
+    same 7.5M memberships five times: 0.5 s)."""
+    runs = list(runs or [])
+    covered = sum(k for _, k in runs)
+    if covered < len(cands):
+        runs.append((None, len(cands) - covered))
+    out, start = [], 0
+    for key, count in runs:
+        part = cands[start:start + count]
+        block = memo.get(key) if (memo is not None and key is not None) else None
+        if block is None or not block.holds(part):
+            block = _Block(part, occ_f)
+            if memo is not None and key is not None:
+                memo[key] = block
+        out.append((start, block))
+        start += count
+    return out
+
+
+def select_features(cands, occ, params: ComposeParams, cost: float | None = None,
+                    runs=None, memo: dict | None = None):
     """Greedy forward + backward selection; returns [(candidate index, role, gain)], IoU.
 
     ``cost``: the parsimony cost a feature must gain (default ``params.feature_cost``).
+    ``runs`` and ``memo``: see :func:`_blocks` (the same selection, less work when the same
+    candidates come again).
     """
     cost = params.feature_cost if cost is None else float(cost)
     n = len(occ)
@@ -1165,18 +1252,15 @@ def select_features(cands, occ, params: ComposeParams, cost: float | None = None
     m_total = int(occ.sum())
     inter, union = 0, m_total
     seq = []
-    # every candidate's counts in one product per round: ``member`` (candidates x grid
-    # points, a 1 per point inside) times the points outside the model so far, of the mesh
-    # and not (the same integers as counting candidate by candidate: the rocker arm's 1,545
-    # candidates, 7.5M memberships, took 0.42 s a selection that way)
-    sizes = np.array([len(c.idx) for c in cands], dtype=np.int64)
-    member = sparse.csr_matrix(
-        (np.ones(int(sizes.sum()), dtype=np.float32),
-         np.concatenate([np.asarray(c.idx, dtype=np.int32) for c in cands])
-         if len(cands) else np.zeros(0, dtype=np.int32),
-         np.concatenate([[0], np.cumsum(sizes)])), shape=(len(cands), n))
+    # every candidate's counts by sparse products: its grid points (a 1 per point inside)
+    # times the points outside the model so far, of the mesh and not (the same integers as
+    # counting candidate by candidate: the rocker arm's 1,545 candidates, 7.5M memberships,
+    # took 0.42 s a selection that way)
     occ_f = occ.astype(np.float32)
-    in_mesh = np.rint(member @ occ_f).astype(np.int64)  # exact: sums of ones below 2**24
+    blocks = _blocks(cands, occ_f, runs, memo)
+    sizes = np.concatenate([b.sizes for _, b in blocks]) if blocks else np.zeros(0, np.int64)
+    in_mesh = np.concatenate([b.in_mesh for _, b in blocks]) if blocks else \
+        np.zeros(0, np.int64)
     out_mesh = sizes - in_mesh
     is_add = np.array([c.role == "add" for c in cands], dtype=bool)
     open_ = sizes > 0
@@ -1185,7 +1269,6 @@ def select_features(cands, occ, params: ComposeParams, cost: float | None = None
     # columns (the same integers as the whole product each round: sums of +-1 below 2**24)
     a = in_mesh.copy()
     b = out_mesh.copy()
-    member_c = None
     for _ in range(params.max_features):
         cur = inter / union if union else 1.0
         ni = np.where(is_add, inter + a, inter - (in_mesh - a))
@@ -1206,12 +1289,14 @@ def select_features(cands, occ, params: ComposeParams, cost: float | None = None
         state[idx] = c.role == "add"
         moved = np.unique(idx[before != state[idx]])
         if len(moved):
-            if member_c is None:
-                member_c = member.tocsc()
-            sub = member_c[:, moved]
             sign = np.where(state[moved], -1.0, 1.0).astype(np.float32)  # covered: no longer free
-            a += np.rint(sub @ (occ_f[moved] * sign)).astype(np.int64)
-            b += np.rint(sub @ ((1.0 - occ_f[moved]) * sign)).astype(np.int64)
+            w_in = occ_f[moved] * sign
+            w_out = (1.0 - occ_f[moved]) * sign
+            for start, block in blocks:
+                sub = block.columns[:, moved]
+                stop = start + len(block.sizes)
+                a[start:stop] += np.rint(sub @ w_in).astype(np.int64)
+                b[start:stop] += np.rint(sub @ w_out).astype(np.int64)
         seq.append([ci, c.role, float(gain[ci])])
         open_[ci] = False
     # backward: drop features that do not earn their place in the final model
@@ -1426,13 +1511,16 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
     f = np.asarray(faces, dtype=np.int64)
     if len(f) == 0:
         raise ValueError("mesh has no faces")
-    comps = face_components(f, len(v))
-    groups = group_bodies(v, f, comps, params.min_body_share)
+    cache = {} if cache is None else cache
+    if ("groups", len(v), len(f)) not in cache:  # the same mesh in every round
+        comps = face_components(f, len(v))
+        cache[("groups", len(v), len(f))] = (comps, group_bodies(v, f, comps,
+                                                                 params.min_body_share))
+    comps, groups = cache[("groups", len(v), len(f))]
     bodies_out = []
     fid = 0
     total_inter, total_union = 0, 0
     costs = _feature_costs(v, f, groups, params)
-    cache = {} if cache is None else cache
     # first every body's candidate directions, then their layers and candidates (the bulk of
     # the stage) as independent jobs over the workers, then each body's selection
     plan = []
@@ -1454,7 +1542,8 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
             # only for the bodies its sections lie in (when it says where they are)
             extra = [e[:2] for e in (extra_directions or ()) if _near_body(e, body)] + \
                 set_directions(sets)
-            dirs = candidate_directions(body.fn, body.fa, extra, params.max_directions)
+            dirs = candidate_directions(body.fn, body.fa, extra, params.max_directions,
+                                        memo=cache.setdefault(("directions memo", bi), {}))
         plan.append((body, dirs))
     _direction_jobs(plan, sets, params, cache, workers, check)
     done: dict = {}  # body -> (its out entry, inter and union volumes, residual points)
@@ -1487,13 +1576,18 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
             dir_objs.append(D)
             cands += own
         own = list(cache[("sets", bi)])
-        seq, score, state = select_features(cands + own, body.occ, params, costs[bi])
+        # the candidates' memberships by direction, kept over the rounds
+        runs = [(_direction_key(bi, dd), len(cache[_direction_key(bi, dd)][1]))
+                for dd in dirs] + [(("sets", bi), len(own))]
+        members = cache.setdefault(("members", bi), {})
+        seq, score, state = select_features(cands + own, body.occ, params, costs[bi],
+                                            runs, members)
         lofts = _stack_lofts(bi, seq, cands, dirs, dir_objs, params, cache)
         if lofts:
             # a stack of Pads along one direction (a free-form part) against a loft through
             # its slices: the better by agreement less the cost of its features
             own += lofts
-            got = select_features(cands + own, body.occ, params, costs[bi])
+            got = select_features(cands + own, body.occ, params, costs[bi], runs, members)
             if _net(got, costs[bi]) > _net((seq, score), costs[bi]):
                 seq, score, state = got
         alt = None
@@ -1503,7 +1597,7 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
             # less the cost of its features is the model, the other (when it has no set) is
             # kept as the body's alternative, for the builder should OCC refuse a sweep (a
             # noisy scan's loft through crossing sections)
-            alt = select_features(cands, body.occ, params, costs[bi])
+            alt = select_features(cands, body.occ, params, costs[bi], runs[:-1], members)
             if _net(alt, costs[bi]) > _net((seq, score), costs[bi]):
                 seq, score, state = alt
                 alt = None
@@ -1635,9 +1729,14 @@ def _direction_jobs(plan, sets, params, cache: dict, workers: int, check) -> Non
             keys.append(("sets", bi))
     if not jobs:
         return
-    # a big mesh stays in one process: the workers' own arrays would add to the peak memory
+    # a very big mesh stays in one process: the workers' own arrays would add to the peak
     if sum(len(body.f) for body, _ in plan if body is not None) > PARALLEL_MAX_FACES:
         workers = 1
+    kernels = numba_kernels()
+    if kernels is not None and workers > 1:
+        for body, _ in plan:  # the slicers' kernel arrays, shared by the workers
+            if body is not None:
+                kernels.slicer_arrays(body.slicer)
 
     def cancelled() -> bool:
         try:

@@ -175,7 +175,9 @@ def _analyze_mesh(mesh, params, progress, cancel, path, stop_after):
         clock.stop()
         clock.start("curvature")
         model = meshprep.prepare_arrays(v, f, path=path, max_edge=params.max_edge)
-        raw = (v, f)
+        # compose slices the input mesh, cleaned and wound: the model's own arrays unless
+        # they were refined (prepare_for_compose would clean them again: 6 s at 2M faces)
+        raw = (v, f) if model.refined else None
         clock.stop()
 
     clock.start("seeds")

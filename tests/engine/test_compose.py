@@ -155,6 +155,10 @@ def test_windowed_slices_equal_whole_mesh_slices():
                     assert len(a) == len(b)
                     assert all(np.array_equal(x, y) for x, y in zip(a, b))
                 n += len(whole[0])
+                # exactly the crossed faces, increasing, whatever the span classes
+                crossed = np.flatnonzero((D._fmin < t) & (D._fmax >= t))
+                assert np.array_equal(D._crossing_faces(t), crossed)
+            assert len(D._classes) >= (2 if short < D._short else 1)
         assert long_faces[1] > long_faces[0]
     assert n > 80
 
@@ -1111,6 +1115,24 @@ def test_selection_counts_as_the_candidate_by_candidate_loop(seed):
     assert got[0] == want[0]  # the same candidates, roles and gains, to the last bit
     assert got[1] == want[1]
     assert np.array_equal(got[2], want[2])
+    # by runs of candidates (a direction's), their memberships kept in a memo: the same
+    # selection, the blocks made once, and made again when a key's candidates changed
+    runs = [("a", 7), (None, 20), ("b", 13)]  # the rest (21) is one more block
+    memo = {}
+    for _ in range(2):
+        by_runs = compose.select_features(cands, occ, params, 1e-3, runs, memo)
+        assert by_runs[0] == want[0] and by_runs[1] == want[1]
+        assert np.array_equal(by_runs[2], want[2])
+    kept = memo["a"]
+    compose.select_features(cands, occ, params, 1e-3, runs, memo)
+    assert memo["a"] is kept and set(memo) == {"a", "b"}
+    other = [compose.Candidate("extrude", "add", "layer", 0, 0.0, 1.0, [], None,
+                               np.arange(10 * k, 10 * k + 50)) for k in range(7)]
+    mixed = other + cands[7:]
+    got_mixed = compose.select_features(mixed, occ, params, 1e-3, runs, memo)
+    assert memo["a"] is not kept and memo["a"].holds(other)
+    plain = compose.select_features(mixed, occ, params, 1e-3)
+    assert got_mixed[0] == plain[0] and got_mixed[1] == plain[1]
 
 
 def _filled_with_add_at(ras, loops):
