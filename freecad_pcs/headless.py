@@ -123,7 +123,8 @@ def _dispatch(job: dict) -> int:
     else:
         _exit_cleanly_on_sigterm()
         tmp = tempfile.mkdtemp(prefix="pcs-engine-")
-        pre = _prestart() if job["task"] in ("reconstruct", "demo") else None
+        pre = _prestart(job["mesh"] if job["task"] == "reconstruct" else None) \
+            if job["task"] in ("reconstruct", "demo") else None
         try:
             outcome = _run_engine_first(job, tmp)
             if outcome is None:
@@ -259,6 +260,7 @@ if not _done:
                 ensure_engine_path()
                 from freecad_pcs.cad import body, build, make, model, objects  # noqa: F401
                 from freecad_pcs import headless  # noqa: F401
+                headless.preload_mesh(os.environ.get("PCS_PRELOAD_MESH"))
             except BaseException:
                 pass
             while not os.path.exists(os.environ["PCS_HEADLESS_JOB"]):
@@ -300,11 +302,13 @@ class _Prestarted:
     (about 0.8 s: FreeCAD, Part, PartDesign, Sketcher and our modules) behind the engine.
     """
 
-    def __init__(self, exe: str):
+    def __init__(self, exe: str, mesh: str | None = None):
         self.exe = exe
         self.tmp = tempfile.mkdtemp(prefix="pcs-headless-")
         self.job_path = os.path.join(self.tmp, "job.json")
         self.env = _freecadcmd_env(self.tmp, self.job_path)
+        if mesh:  # read while the engine runs (:func:`preload_mesh`)
+            self.env["PCS_PRELOAD_MESH"] = mesh
         self.script = _write_bootstrap(self.tmp)
         self.proc = subprocess.Popen(
             [exe, self.script], env=self.env, cwd=self.tmp, stdin=subprocess.DEVNULL,
@@ -320,8 +324,9 @@ class _Prestarted:
         shutil.rmtree(self.tmp, ignore_errors=True)
 
 
-def _prestart():
-    """A :class:`_Prestarted` freecadcmd, or None (none found, or ``PCS_PRESTART=0``)."""
+def _prestart(mesh: str | None = None):
+    """A :class:`_Prestarted` freecadcmd (reading ``mesh`` early when given), or None (none
+    found, or ``PCS_PRESTART=0``)."""
     if os.environ.get("PCS_PRESTART", "1") == "0":
         return None
     from freecad_pcs.cad.env import find_freecadcmd
@@ -330,7 +335,7 @@ def _prestart():
     if exe is None:
         return None
     try:
-        return _Prestarted(exe)
+        return _Prestarted(exe, mesh)
     except OSError as exc:
         log.info("could not start %s early: %s", exe, exc)
         return None
@@ -474,6 +479,52 @@ def _feature_in_progress(path) -> list | None:
 
 # -- inside FreeCAD -------------------------------------------------------------------------
 
+#: The mesh a prestarted freecadcmd read while the engine ran: ``{path: (signature, Mesh,
+#: arrays or None)}`` (one entry, taken by the job).
+_PRELOADED: dict = {}
+
+
+def _file_signature(path: str) -> tuple:
+    st = os.stat(path)
+    return (st.st_size, st.st_mtime_ns)
+
+
+def preload_mesh(path: str | None) -> None:
+    """In a freecadcmd started before the engine ran: read the job's mesh and its arrays now
+    (1.4 s and 0.8 s at 2M faces, on the core the engine's serial stages leave free). Any
+    error leaves nothing: the job reads the mesh itself and reports the error."""
+    _PRELOADED.clear()
+    if not path:
+        return
+    try:
+        import Mesh
+
+        from freecad_pcs.cad import objects
+
+        signature = _file_signature(path)
+        mesh = Mesh.Mesh(path)
+        if mesh.CountFacets == 0:
+            return
+        _PRELOADED[path] = (signature, mesh, objects.arrays_of_mesh(mesh))
+    except Exception:  # noqa: BLE001 - the job reads the file again and says what is wrong
+        _PRELOADED.clear()
+
+
+def _take_preloaded(path: str):
+    """``(Mesh, arrays or None)`` read early from ``path`` if the file is unchanged since,
+    else ``(None, None)``."""
+    got = _PRELOADED.pop(path, None)
+    if got is None:
+        return None, None
+    signature, mesh, arrays = got
+    try:
+        if _file_signature(path) != signature:
+            return None, None
+    except OSError:
+        return None, None
+    return mesh, arrays
+
+
 
 def run_job_here(job: dict) -> dict:
     """Run ``job`` in this process (FreeCAD importable); write ``job["result"]`` if named.
@@ -563,8 +614,10 @@ def reconstruct(job: dict, extras: dict | None = None) -> dict:
         raise BadInput(f"the output must be a .FCStd file: {job['out']}")
 
     t = time.perf_counter()
+    mesh, arrays = _take_preloaded(mesh_path)
     try:
-        mesh = Mesh.Mesh(mesh_path)
+        if mesh is None:
+            mesh = Mesh.Mesh(mesh_path)
     except Exception as exc:  # noqa: BLE001 - FreeCAD raises Base.FreeCADError and others
         raise BadInput(f"cannot read mesh {mesh_path}: {exc}") from None
     if mesh.CountFacets == 0:
@@ -585,7 +638,7 @@ def reconstruct(job: dict, extras: dict | None = None) -> dict:
                 engine_result = fh.read()
         analysis = make.make_analysis(doc, mesh_obj, {"Seeds": job["seeds"],
                                                       "RandomSeed": job["random_seed"]},
-                                      result=engine_result)
+                                      result=engine_result, arrays=arrays)
         timings["analysis"] = job.get("engine_seconds") or (time.perf_counter() - t)
 
         t = time.perf_counter()
@@ -634,7 +687,7 @@ def reconstruct(job: dict, extras: dict | None = None) -> dict:
         agree = None
         if shape is not None:
             t = time.perf_counter()
-            agree, arrays = _agreement(mesh_obj, shape)
+            agree, arrays = _agreement(mesh_obj, shape, arrays)
             timings["agreement"] = time.perf_counter() - t
             if job.get("compare_png"):
                 from freecad_pcs.engine.plot import plot_comparison
@@ -734,14 +787,17 @@ def reported_volume(occ: float, tess: float | None) -> tuple[float, str | None]:
     return float(occ), None
 
 
-def _agreement(mesh_obj, shape) -> dict:
-    """The engine's agreement figures between the mesh and the built part's tessellation."""
+def _agreement(mesh_obj, shape, arrays=None) -> dict:
+    """The engine's agreement figures between the mesh and the built part's tessellation.
+
+    ``arrays``: the mesh's ``(vertices, faces)`` when already read (``objects.mesh_arrays``
+    of ``mesh_obj``)."""
     from freecad_pcs.cad import deviation, objects
     from freecad_pcs.engine.occupancy import agreement
 
     import numpy as np
 
-    mv, mf = objects.mesh_arrays(mesh_obj)
+    mv, mf = objects.mesh_arrays(mesh_obj) if arrays is None else arrays
     sv, sf = deviation.shape_triangles(shape)
     agree = agreement(mv, mf, sv, sf)
     # the part's volume from this tessellation: OCC's integration (Shape.Volume) is wrong on

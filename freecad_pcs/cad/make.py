@@ -51,7 +51,7 @@ def _created(obj) -> None:
 
 
 def make_analysis(doc, mesh_obj, params: dict | None = None, result=None, name="PcsAnalysis",
-                  progress=None, cancel=None, model=None):
+                  progress=None, cancel=None, model=None, arrays=None):
     """Create a ``PcsAnalysis`` of ``mesh_obj`` and give it a result.
 
     Parameters
@@ -72,6 +72,9 @@ def make_analysis(doc, mesh_obj, params: dict | None = None, result=None, name="
     model : MeshModel, optional
         The engine's working mesh that came with ``result`` (``analyze_mesh`` returns both):
         kept for this session so plots and alternatives need not prepare the mesh again.
+    arrays : (vertices, faces), optional
+        ``objects.mesh_arrays(mesh_obj)`` when the caller has them (the input key is computed
+        from them instead of reading the mesh again).
 
     Returns
     -------
@@ -97,7 +100,8 @@ def make_analysis(doc, mesh_obj, params: dict | None = None, result=None, name="
         if result is None:
             objects.run_engine(obj, progress=progress, cancel=cancel)
         else:
-            objects.store_result(obj, result)
+            objects.store_result(obj, result, None if arrays is None
+                                 else objects.input_key(obj, arrays))
             if model is not None:
                 objects.remember_model(obj, model, obj.InputHash or None)
         obj.purgeTouched()

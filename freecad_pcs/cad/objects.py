@@ -226,6 +226,12 @@ def mesh_arrays(mesh_obj) -> tuple[np.ndarray, np.ndarray]:
     mesh = getattr(mesh_obj, "Mesh", None)
     if mesh is None:
         raise ValueError(f"{getattr(mesh_obj, 'Label', mesh_obj)!r} is not a mesh feature")
+    return arrays_of_mesh(mesh)
+
+
+def arrays_of_mesh(mesh) -> tuple[np.ndarray, np.ndarray]:
+    """``(vertices, faces)`` of a ``Mesh.Mesh`` (its placement applied), as
+    :func:`mesh_arrays` reads them."""
     fast = _arrays_by_ply(mesh)
     if fast is not None:
         return fast

@@ -547,13 +547,44 @@ class TestHeadless(unittest.TestCase):
         self.assertIn("not found", bad["error"])
         print(f"\n    freecadcmd child jobs: {time.perf_counter() - began:.1f} s", end=" ")
 
+    def test_mesh_read_early_is_the_mesh_read_by_the_job(self):
+        # a prestarted freecadcmd reads the job's mesh and its arrays while the engine runs;
+        # the job takes them only while the file is unchanged, and they are what it reads
+        import shutil
+
+        from freecad_pcs import headless
+        from freecad_pcs.cad import objects
+
+        path = os.path.join(self.tmp, "early_copy.stl")
+        shutil.copyfile(self.stl, path)
+        headless.preload_mesh(path)
+        mesh, arrays = headless._take_preloaded(path)
+        self.assertIsNotNone(mesh)
+        doc = FreeCAD.newDocument("PcsPreload")
+        try:
+            feat = doc.addObject("Mesh::Feature", "Mesh")
+            feat.Mesh = mesh
+            v, f = objects.mesh_arrays(feat)
+            self.assertTrue(np.array_equal(arrays[0], v) and np.array_equal(arrays[1], f))
+            self.assertEqual(len(f), Mesh.Mesh(path).CountFacets)
+        finally:
+            FreeCAD.closeDocument(doc.Name)
+        self.assertEqual(headless._take_preloaded(path), (None, None))  # taken once
+        headless.preload_mesh(path)
+        with open(path, "ab") as fh:  # changed since: read again by the job
+            fh.write(b" ")
+        os.utime(path, ns=(time.time_ns(), time.time_ns() + 10**9))
+        self.assertEqual(headless._take_preloaded(path), (None, None))
+        headless.preload_mesh(os.path.join(self.tmp, "missing.stl"))  # nothing, no error
+        self.assertEqual(headless._PRELOADED, {})
+
     def test_reconstruct_in_a_freecadcmd_started_early(self):
         from freecad_pcs import headless
 
         out = os.path.join(self.tmp, "early.FCStd")
         job = {"task": "reconstruct", "mesh": self.stl, "out": out, "step": None,
                "report": os.path.join(self.tmp, "early.json"), "seeds": 40, "random_seed": 0}
-        pre = headless._prestart()
+        pre = headless._prestart(self.stl)  # reads the mesh while "the engine runs"
         self.assertIsNotNone(pre)
         time.sleep(0.5)  # it is loading FreeCAD and waiting for its job
         self.assertIsNone(pre.proc.poll())
@@ -562,7 +593,7 @@ class TestHeadless(unittest.TestCase):
         self.assertTrue(os.path.isfile(out))
         self.assertFalse(os.path.exists(pre.tmp))
         # no job after all (the engine failed): it is ended and leaves nothing behind
-        unused = headless._prestart()
+        unused = headless._prestart(self.stl)
         unused.discard()
         self.assertIsNotNone(unused.proc.returncode)
         self.assertFalse(os.path.exists(unused.tmp))
