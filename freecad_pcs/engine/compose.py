@@ -1545,6 +1545,7 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
             dirs = candidate_directions(body.fn, body.fa, extra, params.max_directions,
                                         memo=cache.setdefault(("directions memo", bi), {}))
         plan.append((body, dirs))
+    _take_early(plan, cache)
     _direction_jobs(plan, sets, params, cache, workers, check)
     done: dict = {}  # body -> (its out entry, inter and union volumes, residual points)
     for bi, (body, dirs) in enumerate(plan):
@@ -1686,6 +1687,62 @@ def _stack_lofts(bi, seq, cands, dirs, dir_objs, params, cache) -> list:
         if c is not None:
             out.append(replace(c, direction=k))
     return out
+
+
+#: Where :func:`own_direction_jobs`' answer waits in a compose cache.
+EARLY_KEY = "early directions"
+
+
+def own_direction_jobs(vertices, faces, params: ComposeParams | None = None,
+                       prepare: bool = False) -> dict:
+    """The first jobs of :func:`compose`, computed ahead (the pipeline's work in a forked
+    child while the sections are found): each body's own directions' ``(_Direction,
+    candidates)`` by direction key, as :func:`_direction_jobs` makes them. They depend on the
+    mesh alone (the sets only add directions and their evidence). ``prepare``: the arrays are
+    the raw input (:func:`prepare_for_compose` first), else the prepared mesh."""
+    params = params or ComposeParams()
+    v, f = prepare_for_compose(vertices, faces) if prepare else (vertices, faces)
+    v = np.asarray(v, dtype=np.float64)
+    f = np.asarray(f, dtype=np.int64)
+    comps = face_components(f, len(v))
+    groups = group_bodies(v, f, comps, params.min_body_share)
+    copies = _congruent_bodies(v, f, groups, {})
+    out = {}
+    for bi, shells in enumerate(groups):
+        if bi in copies:
+            continue
+        body = _Body(v, f, shells, params)
+        if not body.occ.any():
+            continue
+        for dd in candidate_directions(body.fn, body.fa, (), params.max_directions):
+            D = _Direction(0, dd["d"], body, params, dd["source"])
+            D.build_layers()
+            own = D.candidates()
+            own += D.revolve_candidates(params)
+            out[_direction_key(bi, dd)] = (D, own)
+    return out
+
+
+def _take_early(plan, cache: dict) -> None:
+    """Put :func:`own_direction_jobs`' answer (``cache[EARLY_KEY]``, taken out) where
+    :func:`_direction_jobs` would put its own: each direction with its body and, when a set
+    found it too, the evidence it has now ("normals, set 2") in the candidates' sources."""
+    early = cache.pop(EARLY_KEY, None)
+    if not early:
+        return
+    for bi, (body, dirs) in enumerate(plan):
+        for dd in dirs or ():
+            key = _direction_key(bi, dd)
+            if key in cache or key not in early:
+                continue
+            D, own = early[key]
+            if D.evidence != dd["source"]:
+                old, new = f"from {D.evidence}", f"from {dd['source']}"
+                for c in own:
+                    c.source = c.source.replace(old, new, 1)
+                D.evidence = dd["source"]
+            D.body = body
+            cache[key] = (D, own)
 
 
 def _direction_key(bi: int, dd: dict) -> tuple:

@@ -154,3 +154,83 @@ def _here(fn, jobs, results: dict, n: int, cancel, progress) -> list:
         if progress is not None:
             progress(len(results), n)
     return [results[i] for i in range(n)]
+
+
+class Later:
+    """``fn()`` computed in a forked child while the caller goes on; :meth:`result` waits.
+
+    For work that a later stage needs and that depends on nothing the stages between compute:
+    on two cores the child uses the core a serial stage leaves idle. Without ``fork`` nothing
+    is started and :meth:`result` gives None, as it does when the child failed or died (the
+    caller then does the work itself); :meth:`discard` ends the child unread.
+    """
+
+    def __init__(self, fn):
+        self._proc = None
+        self._conn = None
+        if not can_fork():
+            return
+        ctx = multiprocessing.get_context("fork")
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DeprecationWarning)  # fork with BLAS threads
+                parent, child = ctx.Pipe(duplex=False)
+                self._proc = ctx.Process(target=_later_child, args=(child, fn, parent),
+                                         daemon=True)
+                self._proc.start()
+            child.close()
+            self._conn = parent
+        except OSError as exc:
+            log.info("could not fork for work ahead: %s", exc)
+            self._proc = None
+
+    def result(self, cancel=None):
+        """The child's ``fn()``, or None (no child, it raised or died; cancelled)."""
+        if self._proc is None:
+            return None
+        try:
+            while not self._conn.poll(POLL):
+                if cancel is not None and cancel():
+                    return None
+                if not self._proc.is_alive() and not self._conn.poll(0):
+                    log.warning("the work ahead died (exit %s)", self._proc.exitcode)
+                    return None
+            status, payload = self._conn.recv()
+        except (EOFError, OSError):
+            return None
+        finally:
+            self.discard()
+        if status != "ok":
+            log.warning("the work ahead failed: %s", payload)
+            return None
+        return payload
+
+    def discard(self) -> None:
+        if self._proc is None:
+            return
+        proc, self._proc = self._proc, None
+        try:
+            self._conn.close()
+        except OSError:
+            pass
+        proc.join(0.2)
+        if proc.is_alive():
+            proc.terminate()
+            proc.join(1.0)
+
+
+def _later_child(conn, fn, inherited) -> None:
+    try:
+        inherited.close()
+    except OSError:
+        pass
+    try:
+        try:
+            out = ("ok", fn())
+        except BaseException:  # noqa: BLE001 - reported to the parent, which goes without
+            out = ("error", traceback.format_exc(limit=8))
+        conn.send(out)
+    except (OSError, ValueError):
+        pass  # the parent went away
+    finally:
+        conn.close()

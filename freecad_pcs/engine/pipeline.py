@@ -101,6 +101,7 @@ class _Clock:
         self.cancel = cancel
         self._t = None
         self._name = None
+        self.early = None  # the compose stage's work ahead (:func:`_start_early`)
 
     def start(self, name):
         if self.cancel is not None and self.cancel():
@@ -154,8 +155,15 @@ def analyze_mesh(mesh, params: AnalysisParams | None = None, progress=None, canc
 
 
 def _analyze_mesh(mesh, params, progress, cancel, path, stop_after):
-    params = params or AnalysisParams()
     clock = _Clock(progress, cancel)
+    try:
+        return _stages(mesh, params or AnalysisParams(), clock, cancel, path, stop_after)
+    finally:
+        if clock.early is not None:  # the compose stage's work ahead, not taken
+            clock.early.discard()
+
+
+def _stages(mesh, params, clock, cancel, path, stop_after):
     t_all = time.perf_counter()
 
     clock.start("load")
@@ -179,6 +187,7 @@ def _analyze_mesh(mesh, params, progress, cancel, path, stop_after):
         # they were refined (prepare_for_compose would clean them again: 6 s at 2M faces)
         raw = (v, f) if model.refined else None
         clock.stop()
+    clock.early = _start_early(model, raw, params)
 
     clock.start("seeds")
     seeds = select_seeds(model, params.n_seeds, params.random_state, roi_faces=params.roi_faces)
@@ -346,8 +355,8 @@ def _analyze_mesh(mesh, params, progress, cancel, path, stop_after):
     })
     _compose(result, model, raw, params, clock)
     result.timings = {**clock.timings, "total": time.perf_counter() - t_all}
-    if progress is not None:
-        progress("done", 1.0, "done")
+    if clock.progress is not None:
+        clock.progress("done", 1.0, "done")
     return result, model
 
 
@@ -372,6 +381,13 @@ def _compose(result, model, raw, params, clock) -> None:
     cp = params.compose_params
     residual: list = []
     cache: dict = {}  # bodies and directions, shared by the rounds
+    if clock.early is not None:
+        early, clock.early = clock.early, None
+        got = early.result(clock.cancel)
+        if got is not None:
+            from freecad_pcs.engine.compose import EARLY_KEY
+
+            cache[EARLY_KEY] = got
     try:
         best = compose(v, f, result.sets, cp, cancel=clock.cancel, residual=residual,
                        cache=cache, workers=params.workers)
@@ -409,6 +425,28 @@ def _compose(result, model, raw, params, clock) -> None:
     result.summary["model_iou_estimate"] = best["iou"]
     result.summary["model_features"] = sum(len(b["features"]) for b in best["bodies"])
     clock.stop()
+
+
+#: The work ahead runs up to this many faces (the child's own arrays add to the peak memory
+#: while the sections stage's workers run).
+EARLY_MAX_FACES = 600_000
+
+
+def _start_early(model, raw, params):
+    """The compose stage's first jobs (the mesh's own directions' layers and candidates: a
+    quarter of the rocker arm's stage, 1.4 s of CPU) in a forked child while the seeds,
+    sections and sets are found, or None (no composition, one worker, a big mesh). They
+    depend on the mesh alone; the stage takes them as if it had computed them."""
+    if not params.compose or params.workers <= 1 or len(model.faces) > EARLY_MAX_FACES:
+        return None
+    from functools import partial
+
+    from freecad_pcs.engine.compose import own_direction_jobs
+    from freecad_pcs.engine.parallel import Later
+
+    arrays = raw if raw is not None else (model.vertices, model.faces)
+    return Later(partial(own_direction_jobs, *arrays, params.compose_params,
+                         raw is not None))
 
 
 def _residual_directions(model, residual, params, round_no, cancel):

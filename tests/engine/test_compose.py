@@ -1,6 +1,7 @@
 """Whole-part composition: occupancy, whole slices, candidates, selection (engine/compose.py)."""
 
 import json
+import pickle
 
 import manifold3d as mf
 import numpy as np
@@ -601,6 +602,47 @@ def test_two_workers_give_the_same_model(monkeypatch):
     one.pop("seconds")
     two.pop("seconds")
     assert json.dumps(one, sort_keys=True) == json.dumps(two, sort_keys=True)
+
+
+def test_own_directions_computed_ahead_give_the_same_model():
+    """The mesh's own directions' layers and candidates computed ahead
+    (:func:`compose.own_direction_jobs`, the pipeline's work in a child while the sections are
+    found): the same model byte for byte, the directions' evidence brought up to date when a
+    set found one too ("normals, set 7"), and none computed again."""
+    v, f = compose.prepare_for_compose(*plate_part())
+    sets = [{"id": 7, "kind": "extrusion", "n_sections": 12,
+             "params": {"direction": [0.0, 0.0, 1.0]}}]
+    p = compose.ComposeParams(set_features=False)
+    plain = compose.compose(v, f, sets, p)
+    ahead = compose.own_direction_jobs(v, f, p)
+    assert len(ahead) >= 2
+    sources = [D.evidence for D, _ in ahead.values()]
+    assert not any("set 7" in s for s in sources)
+    # sent back from a child: pickled and loaded, without their body
+    ahead = pickle.loads(pickle.dumps(ahead))
+    computed = []
+    real = compose._Direction.build_layers
+
+    def counting(self):
+        computed.append(self.evidence)
+        return real(self)
+
+    cache = {compose.EARLY_KEY: ahead}
+    compose._Direction.build_layers = counting
+    try:
+        got = compose.compose(v, f, sets, p, cache=cache)
+    finally:
+        compose._Direction.build_layers = real
+    assert computed == []  # every direction came from ahead (the set's is the plate's normal)
+    assert any("set 7" in D.evidence for D, _ in
+               (val for key, val in cache.items() if key[0] == "direction"))
+    assert any("set 7" in ft["source"] for b in got["bodies"] for ft in b["features"])
+    plain.pop("seconds")
+    got.pop("seconds")
+    assert json.dumps(plain, sort_keys=True) == json.dumps(got, sort_keys=True)
+    # the raw arrays prepared in the child give the same jobs
+    raw = compose.own_direction_jobs(*plate_part(), p, prepare=True)
+    assert set(raw) == set(compose.own_direction_jobs(v, f, p))
 
 
 def _turned(v, angle_deg, move):

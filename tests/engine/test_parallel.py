@@ -138,3 +138,39 @@ def test_cancel_ends_the_workers():
         parallel.fork_map(_slow, 4, 2, cancel=cancel)
     assert time.perf_counter() - t < 4.0
     assert not multiprocessing.active_children()
+
+
+def _ahead():
+    return os.getpid(), STATE["base"] + np.arange(5)
+
+
+def _ahead_fails():
+    raise ValueError("bad work")
+
+
+def _ahead_dies():
+    os._exit(3)
+
+
+def test_work_ahead_runs_in_a_child_and_comes_back():
+    STATE["base"] = 2.0
+    later = parallel.Later(_ahead)
+    pid, arr = later.result()
+    assert pid != os.getpid()
+    np.testing.assert_array_equal(arr, 2.0 + np.arange(5))
+    assert not multiprocessing.active_children()
+    assert later.result() is None  # taken once
+
+
+def test_work_ahead_that_fails_dies_or_is_cancelled_gives_none():
+    for fn in (_ahead_fails, _ahead_dies):
+        assert parallel.Later(fn).result() is None
+        assert not multiprocessing.active_children()
+    slow = parallel.Later(lambda: time.sleep(30))
+    began = time.perf_counter()
+    assert slow.result(cancel=lambda: True) is None
+    assert time.perf_counter() - began < 5
+    assert not multiprocessing.active_children()
+    unread = parallel.Later(lambda: time.sleep(30))
+    unread.discard()
+    assert not multiprocessing.active_children()

@@ -483,3 +483,31 @@ def test_residual_directions_build_the_face_tree_once(sample_cache):
         np.testing.assert_array_equal(d1, d2)
         np.testing.assert_array_equal(w1, w2)
         assert s1 == s2
+
+
+def test_compose_work_ahead_gives_the_same_result(sample_cache, monkeypatch):
+    # with two workers the mesh's own compose directions are computed in a child while the
+    # sections are found (pipeline._start_early); the stage takes them and gives the result
+    # it gives without them
+    from freecad_pcs.engine import compose, pipeline
+
+    mesh = sample_cache("tee").mesh
+    taken = []
+    real = compose._take_early
+
+    def recording(plan, cache):
+        taken.append(len(cache.get(compose.EARLY_KEY) or {}))
+        return real(plan, cache)
+
+    monkeypatch.setattr(compose, "_take_early", recording)
+    ahead, _ = analyze_mesh(mesh, AnalysisParams(n_seeds=150, workers=2))
+    assert taken and taken[0] >= 1
+    monkeypatch.setattr(pipeline, "EARLY_MAX_FACES", 0)
+    taken.clear()
+    plain, _ = analyze_mesh(mesh, AnalysisParams(n_seeds=150, workers=2))
+    assert taken and taken[0] == 0
+    a, b = json.loads(ahead.to_json()), json.loads(plain.to_json())
+    for r in (a, b):
+        r.pop("timings", None)
+        r.get("model", {}).pop("seconds", None)
+    assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
