@@ -187,7 +187,8 @@ def _stages(mesh, params, clock, cancel, path, stop_after):
         # they were refined (prepare_for_compose would clean them again: 6 s at 2M faces)
         raw = (v, f) if model.refined else None
         clock.stop()
-    clock.early = _start_early(model, raw, params)
+    if stop_after != "sections":
+        clock.early = _start_early(model, raw, params)
 
     clock.start("seeds")
     seeds = select_seeds(model, params.n_seeds, params.random_state, roi_faces=params.roi_faces)

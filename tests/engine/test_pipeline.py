@@ -511,3 +511,13 @@ def test_compose_work_ahead_gives_the_same_result(sample_cache, monkeypatch):
         r.pop("timings", None)
         r.get("model", {}).pop("seconds", None)
     assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+    # nothing ahead for the sections command, which stops before composing
+    from freecad_pcs.engine import parallel
+
+    started = []
+    monkeypatch.setattr(pipeline, "EARLY_MAX_FACES", 10**9)
+    monkeypatch.setattr(parallel, "Later", lambda fn: started.append(fn))
+    analyze_mesh(mesh, AnalysisParams(n_seeds=60, workers=2), stop_after="sections")
+    assert started == []
+    analyze_mesh(mesh, AnalysisParams(n_seeds=60, workers=2, compose=False))
+    assert started == []
