@@ -8,7 +8,8 @@ Issue 10's target is reconstruct <= 10 s (freecadcmd start included) for every m
 part runs with both trees in the same run, the order alternating from part to part; wall and
 CPU (user + sys of the command and its children) per run, the old / new ratio, and the IoU each
 reports. The baseline tree is ``git worktree``-checked out into a temporary folder (removed at
-the end) and run with this venv's Python; a run that exceeds ``--timeout`` shows as ``>T``.
+the end) and run with this venv's Python, both trees' numba kernels compiled first (where the
+revision has them); a run that exceeds ``--timeout`` shows as ``>T``.
 """
 
 from __future__ import annotations
@@ -64,6 +65,12 @@ def main() -> int:
     subprocess.run(["git", "-C", REPO, "worktree", "add", "--detach", old, args.baseline],
                    check=True, capture_output=True)
     try:
+        for tree in (old, REPO):
+            # each tree's numba kernels compiled before the clock starts (a fresh worktree has
+            # no cache: its first part paid 15-20 s of compiling); a revision without them
+            # has nothing to compile
+            subprocess.run([sys.executable, "-c", "from freecad_pcs.engine import accel; "
+                            "accel.warm_up()"], cwd=tree, capture_output=True)
         print(f"| part | wall s, {args.baseline} / now | CPU s, {args.baseline} / now "
               "| CPU ratio | IoU, before / now |")
         print("|---|---|---|---|---|")
