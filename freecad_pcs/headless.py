@@ -505,24 +505,33 @@ def preload_mesh(path: str | None) -> None:
         mesh = Mesh.Mesh(path)
         if mesh.CountFacets == 0:
             return
-        _PRELOADED[path] = (signature, mesh, objects.arrays_of_mesh(mesh))
+        arrays = objects.arrays_of_mesh(mesh)
+        _PRELOADED[path] = (signature, mesh, arrays, None)
     except Exception:  # noqa: BLE001 - the job reads the file again and says what is wrong
         _PRELOADED.clear()
+        return
+    try:
+        # the agreement's half that needs only the mesh (5 s at 2M faces)
+        from freecad_pcs.engine.occupancy import MeshSide
+
+        _PRELOADED[path] = (signature, mesh, arrays, MeshSide(*arrays))
+    except Exception:  # noqa: BLE001 - the agreement then makes it itself
+        pass
 
 
 def _take_preloaded(path: str):
-    """``(Mesh, arrays or None)`` read early from ``path`` if the file is unchanged since,
-    else ``(None, None)``."""
+    """``(Mesh, arrays, agreement's mesh side or None)`` read early from ``path`` if the file
+    is unchanged since, else ``(None, None, None)``."""
     got = _PRELOADED.pop(path, None)
     if got is None:
-        return None, None
-    signature, mesh, arrays = got
+        return None, None, None
+    signature, mesh, arrays, side = got
     try:
         if _file_signature(path) != signature:
-            return None, None
+            return None, None, None
     except OSError:
-        return None, None
-    return mesh, arrays
+        return None, None, None
+    return mesh, arrays, side
 
 
 
@@ -614,7 +623,7 @@ def reconstruct(job: dict, extras: dict | None = None) -> dict:
         raise BadInput(f"the output must be a .FCStd file: {job['out']}")
 
     t = time.perf_counter()
-    mesh, arrays = _take_preloaded(mesh_path)
+    mesh, arrays, mesh_side = _take_preloaded(mesh_path)
     try:
         if mesh is None:
             mesh = Mesh.Mesh(mesh_path)
@@ -687,7 +696,7 @@ def reconstruct(job: dict, extras: dict | None = None) -> dict:
         agree = None
         if shape is not None:
             t = time.perf_counter()
-            agree, arrays = _agreement(mesh_obj, shape, arrays)
+            agree, arrays = _agreement(mesh_obj, shape, arrays, mesh_side)
             timings["agreement"] = time.perf_counter() - t
             if job.get("compare_png"):
                 from freecad_pcs.engine.plot import plot_comparison
@@ -787,11 +796,12 @@ def reported_volume(occ: float, tess: float | None) -> tuple[float, str | None]:
     return float(occ), None
 
 
-def _agreement(mesh_obj, shape, arrays=None) -> dict:
+def _agreement(mesh_obj, shape, arrays=None, mesh_side=None) -> dict:
     """The engine's agreement figures between the mesh and the built part's tessellation.
 
     ``arrays``: the mesh's ``(vertices, faces)`` when already read (``objects.mesh_arrays``
-    of ``mesh_obj``)."""
+    of ``mesh_obj``); ``mesh_side``: the agreement's half made from them before
+    (``occupancy.MeshSide``)."""
     from freecad_pcs.cad import deviation, objects
     from freecad_pcs.engine.occupancy import agreement
 
@@ -799,7 +809,7 @@ def _agreement(mesh_obj, shape, arrays=None) -> dict:
 
     mv, mf = objects.mesh_arrays(mesh_obj) if arrays is None else arrays
     sv, sf = deviation.shape_triangles(shape)
-    agree = agreement(mv, mf, sv, sf)
+    agree = agreement(mv, mf, sv, sf, mesh_side=mesh_side)
     # the part's volume from this tessellation: OCC's integration (Shape.Volume) is wrong on
     # some high-degree swept faces (a loft through eight sections: 14 % low)
     if len(sf):

@@ -353,37 +353,49 @@ def point_mesh_distance(points, vertices, faces, k: int = 4, _tri=None) -> np.nd
     its own. Each (point, triangle) pair is measured once, however many of the point's
     samples name it.
     """
-    from scipy.spatial import cKDTree
+    return _DistanceTarget(vertices, faces, _tri).distance(points, k)
 
-    from freecad_pcs.engine.meshprep import edge_topology
 
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
-    p = np.asarray(points, dtype=np.float64)
-    tri_area = _triangles(v, f) if _tri is None else _tri
-    samples, fid = surface_samples(v, f, n=int(min(max(3 * len(f), 40_000), 300_000)), seed=1,
-                                   centroids=False, _tri=tri_area)
-    # the sliding-midpoint tree builds in half the time and answers the same (exact) queries
-    tree = cKDTree(samples, balanced_tree=False, compact_nodes=False)
-    k = min(k, len(samples))
-    _, idx = tree.query(p, k=k)
-    idx = np.atleast_2d(idx).reshape(len(p), k)
-    _, face_edges, edge_faces, _ = edge_topology(f, len(v))
-    # the (up to 3) faces across each face's edges
-    ef = edge_faces[face_edges]  # (m, 3, 2)
-    own = np.arange(len(f))[:, None, None]
-    nbr = np.where(ef[:, :, 0:1] == own, ef[:, :, 1:2], ef[:, :, 0:1])[:, :, 0]  # (m, 3)
-    base = fid[idx]  # (n, k)
-    cand = np.concatenate([base[:, :, None], nbr[base]], axis=2).reshape(len(p), 4 * k)
-    cand.sort(axis=1)
-    new = np.ones(cand.shape, dtype=bool)
-    new[:, 1:] = cand[:, 1:] != cand[:, :-1]
-    new &= cand >= 0
-    row, col = np.nonzero(new)  # row-major: every point's pairs together, each has its base
-    t = tri_area[0][cand[row, col]]
-    d = _point_triangle_distance(p[row], t[:, 0], t[:, 1], t[:, 2])
-    starts = np.flatnonzero(np.r_[True, row[1:] != row[:-1]])
-    return np.minimum.reduceat(d, starts)
+class _DistanceTarget:
+    """A mesh prepared for :func:`point_mesh_distance`: its dense samples, their KD-tree and
+    each face's edge neighbours (made once, queried by any number of points)."""
+
+    def __init__(self, vertices, faces, _tri=None):
+        from scipy.spatial import cKDTree
+
+        from freecad_pcs.engine.meshprep import edge_topology
+
+        v = np.asarray(vertices, dtype=np.float64)
+        f = np.asarray(faces, dtype=np.int64)
+        self.tri_area = _triangles(v, f) if _tri is None else _tri
+        samples, self.fid = surface_samples(v, f, n=int(min(max(3 * len(f), 40_000), 300_000)),
+                                            seed=1, centroids=False, _tri=self.tri_area)
+        self.n_samples = len(samples)
+        # the sliding-midpoint tree builds in half the time and answers the same (exact)
+        # queries
+        self.tree = cKDTree(samples, balanced_tree=False, compact_nodes=False)
+        _, face_edges, edge_faces, _ = edge_topology(f, len(v))
+        # the (up to 3) faces across each face's edges
+        ef = edge_faces[face_edges]  # (m, 3, 2)
+        own = np.arange(len(f))[:, None, None]
+        self.nbr = np.where(ef[:, :, 0:1] == own, ef[:, :, 1:2], ef[:, :, 0:1])[:, :, 0]
+
+    def distance(self, points, k: int = 4) -> np.ndarray:
+        p = np.asarray(points, dtype=np.float64)
+        k = min(k, self.n_samples)
+        _, idx = self.tree.query(p, k=k)
+        idx = np.atleast_2d(idx).reshape(len(p), k)
+        base = self.fid[idx]  # (n, k)
+        cand = np.concatenate([base[:, :, None], self.nbr[base]], axis=2).reshape(len(p), 4 * k)
+        cand.sort(axis=1)
+        new = np.ones(cand.shape, dtype=bool)
+        new[:, 1:] = cand[:, 1:] != cand[:, :-1]
+        new &= cand >= 0
+        row, col = np.nonzero(new)  # row-major: every point's pairs together, each has its base
+        t = self.tri_area[0][cand[row, col]]
+        d = _point_triangle_distance(p[row], t[:, 0], t[:, 1], t[:, 2])
+        starts = np.flatnonzero(np.r_[True, row[1:] != row[:-1]])
+        return np.minimum.reduceat(d, starts)
 
 
 def _point_triangle_distance(p, a, b, c) -> np.ndarray:
@@ -430,8 +442,48 @@ def _point_triangle_distance(p, a, b, c) -> np.ndarray:
     return np.linalg.norm(p - closest, axis=1)
 
 
+class MeshSide:
+    """The mesh's half of :func:`agreement`, made before there is a model (the headless
+    runner's freecadcmd makes it while the engine runs: 5 s at 2M faces). ``agreement`` with
+    it gives the same figures as without: the mesh's occupancy is used when the grid over both
+    boxes is the mesh's own (the model within the mesh's box), else counted again."""
+
+    def __init__(self, mesh_v, mesh_f, n_cells: int = 1_000_000, n_samples: int = 20_000):
+        from scipy.spatial import cKDTree
+
+        self.v = np.asarray(mesh_v, dtype=np.float64)
+        self.f = np.asarray(mesh_f, dtype=np.int64)
+        self.n_cells, self.n_samples = int(n_cells), int(n_samples)
+        self.lo, self.hi = self.v.min(axis=0), self.v.max(axis=0)
+        self.grid = make_grid(self.lo, self.hi, self.n_cells)
+        self.occ = _mesh_inside(self.v, self.f, self.grid)
+        self.tri = _triangles(self.v, self.f)
+        self.samples, _ = surface_samples(self.v, self.f, self.n_samples, seed=0,
+                                          centroids=False, _tri=self.tri)
+        self.target = _DistanceTarget(self.v, self.f, _tri=self.tri)
+        # each face's nearest sample (a face is unexplained when that sample is)
+        _, self.near = cKDTree(self.samples, balanced_tree=False, compact_nodes=False).query(
+            self.tri[0].mean(axis=1))
+
+    def holds(self, mesh_v, mesh_f, n_cells: int, n_samples: int) -> bool:
+        """Whether this was made from these arrays (the same values) and sizes."""
+        v, f = np.asarray(mesh_v), np.asarray(mesh_f)
+        return (self.n_cells == int(n_cells) and self.n_samples == int(n_samples)
+                and v.shape == self.v.shape and f.shape == self.f.shape
+                and np.array_equal(v, self.v) and np.array_equal(f, self.f))
+
+
+def _mesh_inside(mv, mf, grid) -> np.ndarray:
+    """The mesh's occupancy of ``grid``: parity inside a body, union between bodies."""
+    a = np.zeros(grid.size, dtype=bool)
+    for shells in _bodies(mv, mf):
+        a |= mesh_occupancy(mv, mf, grid, shells)
+    return a
+
+
 def agreement(mesh_v, mesh_f, model_v, model_f, n_cells: int = 1_000_000,
-              n_samples: int = 20_000, tol_share: float = 0.005) -> dict:
+              n_samples: int = 20_000, tol_share: float = 0.005,
+              mesh_side: MeshSide | None = None) -> dict:
     """How well a model (its tessellation) agrees with a mesh: the figures a user reads.
 
     Parameters
@@ -451,6 +503,9 @@ def agreement(mesh_v, mesh_f, model_v, model_f, n_cells: int = 1_000_000,
         (distances; ``_pct`` = % of the mesh's box diagonal), ``unexplained_share`` (share of
         the mesh's area farther than the tolerance), ``tolerance``, ``diagonal``,
         ``unexplained_faces`` (mesh face ids, for colouring), ``seconds``.
+
+    ``mesh_side``: the mesh's half made before (:class:`MeshSide`, of these arrays and sizes;
+    another is ignored): the same figures, less work.
     """
     import time as _time
 
@@ -466,19 +521,27 @@ def agreement(mesh_v, mesh_f, model_v, model_f, n_cells: int = 1_000_000,
                     "unexplained_share": 1.0, "unexplained_faces": list(range(len(mf))),
                     "seconds": _time.perf_counter() - t0})
         return out
+    side = mesh_side if (mesh_side is not None
+                         and mesh_side.holds(mv, mf, n_cells, n_samples)) else None
     lo = np.minimum(mv.min(axis=0), sv.min(axis=0))
     hi = np.maximum(mv.max(axis=0), sv.max(axis=0))
-    grid = make_grid(lo, hi, n_cells)
-    a = np.zeros(grid.size, dtype=bool)
-    for shells in _bodies(mv, mf):  # parity inside a body, union between bodies
-        a |= mesh_occupancy(mv, mf, grid, shells)
+    if side is not None and np.array_equal(lo, side.lo) and np.array_equal(hi, side.hi):
+        grid, a = side.grid, side.occ  # the model within the mesh's box: the mesh's grid
+    else:
+        grid = make_grid(lo, hi, n_cells)
+        a = _mesh_inside(mv, mf, grid)
     b = mesh_occupancy(sv, sf, grid, rule="nonzero")
     out["iou"] = iou(a, b)
-    mesh_tri, model_tri = _triangles(mv, mf), _triangles(sv, sf)
-    ps, _ = surface_samples(mv, mf, n_samples, seed=0, centroids=False, _tri=mesh_tri)
+    mesh_tri = side.tri if side is not None else _triangles(mv, mf)
+    model_tri = _triangles(sv, sf)
+    if side is not None:
+        ps = side.samples
+    else:
+        ps, _ = surface_samples(mv, mf, n_samples, seed=0, centroids=False, _tri=mesh_tri)
     d1 = point_mesh_distance(ps, sv, sf, _tri=model_tri)
     qs, _ = surface_samples(sv, sf, n_samples, seed=0, centroids=False, _tri=model_tri)
-    d2 = point_mesh_distance(qs, mv, mf, _tri=mesh_tri)
+    target = side.target if side is not None else _DistanceTarget(mv, mf, _tri=mesh_tri)
+    d2 = target.distance(qs)
 
     def stats(d):
         rms, mx = float(np.sqrt(np.mean(d * d))), float(d.max())
@@ -493,10 +556,13 @@ def agreement(mesh_v, mesh_f, model_v, model_f, n_cells: int = 1_000_000,
     if far.all():
         out["unexplained_faces"] = list(range(len(mf)))
     elif far.any():
-        from scipy.spatial import cKDTree
+        if side is not None:
+            near = side.near
+        else:
+            from scipy.spatial import cKDTree
 
-        _, near = cKDTree(ps, balanced_tree=False, compact_nodes=False).query(
-            mesh_tri[0].mean(axis=1))
+            _, near = cKDTree(ps, balanced_tree=False, compact_nodes=False).query(
+                mesh_tri[0].mean(axis=1))
         out["unexplained_faces"] = np.flatnonzero(far[near]).tolist()
     else:
         out["unexplained_faces"] = []

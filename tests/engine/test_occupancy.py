@@ -103,6 +103,33 @@ def test_agreement_equals_the_previous_implementation():
     assert len(r["unexplained_faces"]) == 260
 
 
+def _without_seconds(r):
+    return {k: val for k, val in r.items() if k != "seconds"}
+
+
+def test_agreement_with_the_mesh_side_made_before_gives_the_same_figures():
+    # the mesh's half made before the model exists (the headless runner's freecadcmd, while
+    # the engine runs): the same figures whether the model lies within the mesh's box (its
+    # grid and occupancy used) or not (counted again), and a side of other arrays is ignored
+    v, f = plate_with_shells()
+    side = occupancy.MeshSide(v, f)
+    inner = trimesh.creation.box((0.5 * (v.max(axis=0) - v.min(axis=0))))
+    inner.apply_translation(0.5 * (v.max(axis=0) + v.min(axis=0)))
+    sv, sf = model_soup()
+    assert np.any(sv.min(axis=0) < v.min(axis=0)) or np.any(sv.max(axis=0) > v.max(axis=0))
+    for mv_, mf_ in ((inner.vertices, inner.faces), (sv, sf)):
+        plain = occupancy.agreement(v, f, mv_, mf_)
+        made = occupancy.agreement(v, f, mv_, mf_, mesh_side=side)
+        assert _without_seconds(plain) == _without_seconds(made)
+        assert plain["unexplained_faces"]  # the nearest-sample lookup was used
+    assert side.holds(v, f, 1_000_000, 20_000)
+    moved = v + 1e-3
+    assert not side.holds(moved, f, 1_000_000, 20_000)
+    assert not side.holds(v, f, 500_000, 20_000)
+    other = occupancy.agreement(moved, f, sv, sf, mesh_side=side)
+    assert _without_seconds(other) == _without_seconds(occupancy.agreement(moved, f, sv, sf))
+
+
 def test_agreement_of_a_model_within_tolerance_has_no_unexplained_faces():
     a = trimesh.creation.box((10, 10, 10))
     b = trimesh.creation.box((10, 10, 10.02))

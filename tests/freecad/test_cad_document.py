@@ -558,8 +558,9 @@ class TestHeadless(unittest.TestCase):
         path = os.path.join(self.tmp, "early_copy.stl")
         shutil.copyfile(self.stl, path)
         headless.preload_mesh(path)
-        mesh, arrays = headless._take_preloaded(path)
+        mesh, arrays, side = headless._take_preloaded(path)
         self.assertIsNotNone(mesh)
+        self.assertTrue(side.holds(*arrays, 1_000_000, 20_000))
         doc = FreeCAD.newDocument("PcsPreload")
         try:
             feat = doc.addObject("Mesh::Feature", "Mesh")
@@ -567,14 +568,28 @@ class TestHeadless(unittest.TestCase):
             v, f = objects.mesh_arrays(feat)
             self.assertTrue(np.array_equal(arrays[0], v) and np.array_equal(arrays[1], f))
             self.assertEqual(len(f), Mesh.Mesh(path).CountFacets)
+            # the agreement with the mesh's half made early: the same figures as without
+            import Part
+
+            bb = mesh.BoundBox
+            part = Part.makeBox(0.8 * bb.XLength, 0.8 * bb.YLength, 0.8 * bb.ZLength,
+                                FreeCAD.Vector(bb.XMin + 0.1 * bb.XLength,
+                                               bb.YMin + 0.1 * bb.YLength,
+                                               bb.ZMin + 0.1 * bb.ZLength))
+            early, _ = headless._agreement(feat, part, arrays, side)
+            plain, _ = headless._agreement(feat, part)
+            early.pop("seconds")
+            plain.pop("seconds")
+            self.assertEqual(early, plain)
+            self.assertGreater(len(plain["unexplained_faces"]), 0)
         finally:
             FreeCAD.closeDocument(doc.Name)
-        self.assertEqual(headless._take_preloaded(path), (None, None))  # taken once
+        self.assertEqual(headless._take_preloaded(path), (None, None, None))  # taken once
         headless.preload_mesh(path)
         with open(path, "ab") as fh:  # changed since: read again by the job
             fh.write(b" ")
         os.utime(path, ns=(time.time_ns(), time.time_ns() + 10**9))
-        self.assertEqual(headless._take_preloaded(path), (None, None))
+        self.assertEqual(headless._take_preloaded(path), (None, None, None))
         headless.preload_mesh(os.path.join(self.tmp, "missing.stl"))  # nothing, no error
         self.assertEqual(headless._PRELOADED, {})
 
