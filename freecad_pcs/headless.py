@@ -479,8 +479,8 @@ def _feature_in_progress(path) -> list | None:
 
 # -- inside FreeCAD -------------------------------------------------------------------------
 
-#: The mesh a prestarted freecadcmd read while the engine ran: ``{path: (signature, Mesh,
-#: arrays or None)}`` (one entry, taken by the job).
+#: The mesh a prestarted freecadcmd read while the engine ran: ``{path: (file signature,
+#: Mesh, arrays, occupancy.MeshSide or None)}`` (one entry, taken by the job).
 _PRELOADED: dict = {}
 
 
@@ -532,7 +532,6 @@ def _take_preloaded(path: str):
     except OSError:
         return None, None, None
     return mesh, arrays, side
-
 
 
 def run_job_here(job: dict) -> dict:

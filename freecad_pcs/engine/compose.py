@@ -1468,7 +1468,7 @@ def prepare_for_compose(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
 
 def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
             cancel=None, extra_directions=(), residual: list | None = None,
-            cache: dict | None = None, workers: int = 1) -> dict:
+            cache: dict | None = None, workers: int = 1, ahead: dict | None = None) -> dict:
     """Compose the mesh's bodies from extrusion and revolution features; the MODEL block.
 
     Parameters
@@ -1493,6 +1493,9 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
     workers : int
         Processes for the directions' layers and candidates (:func:`_direction_jobs`); the
         result is the same for any number.
+    ahead : dict, optional
+        :func:`own_direction_jobs`' answer for this mesh and params, computed before (the
+        pipeline's work ahead): those directions are not computed again.
 
     Raises
     ------
@@ -1512,11 +1515,10 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
     if len(f) == 0:
         raise ValueError("mesh has no faces")
     cache = {} if cache is None else cache
-    if ("groups", len(v), len(f)) not in cache:  # the same mesh in every round
+    if "groups" not in cache:  # the same mesh in every round
         comps = face_components(f, len(v))
-        cache[("groups", len(v), len(f))] = (comps, group_bodies(v, f, comps,
-                                                                 params.min_body_share))
-    comps, groups = cache[("groups", len(v), len(f))]
+        cache["groups"] = (comps, group_bodies(v, f, comps, params.min_body_share))
+    comps, groups = cache["groups"]
     bodies_out = []
     fid = 0
     total_inter, total_union = 0, 0
@@ -1545,7 +1547,7 @@ def compose(vertices, faces, sets=None, params: ComposeParams | None = None,
             dirs = candidate_directions(body.fn, body.fa, extra, params.max_directions,
                                         memo=cache.setdefault(("directions memo", bi), {}))
         plan.append((body, dirs))
-    _take_early(plan, cache)
+    _take_ahead(plan, cache, ahead)
     _direction_jobs(plan, sets, params, cache, workers, check)
     done: dict = {}  # body -> (its out entry, inter and union volumes, residual points)
     for bi, (body, dirs) in enumerate(plan):
@@ -1689,10 +1691,6 @@ def _stack_lofts(bi, seq, cands, dirs, dir_objs, params, cache) -> list:
     return out
 
 
-#: Where :func:`own_direction_jobs`' answer waits in a compose cache.
-EARLY_KEY = "early directions"
-
-
 def own_direction_jobs(vertices, faces, params: ComposeParams | None = None,
                        prepare: bool = False) -> dict:
     """The first jobs of :func:`compose`, computed ahead (the pipeline's work in a forked
@@ -1715,27 +1713,22 @@ def own_direction_jobs(vertices, faces, params: ComposeParams | None = None,
         if not body.occ.any():
             continue
         for dd in candidate_directions(body.fn, body.fa, (), params.max_directions):
-            D = _Direction(0, dd["d"], body, params, dd["source"])
-            D.build_layers()
-            own = D.candidates()
-            own += D.revolve_candidates(params)
-            out[_direction_key(bi, dd)] = (D, own)
+            out[_direction_key(bi, dd)] = _direction_candidates(dd, body, params)
     return out
 
 
-def _take_early(plan, cache: dict) -> None:
-    """Put :func:`own_direction_jobs`' answer (``cache[EARLY_KEY]``, taken out) where
-    :func:`_direction_jobs` would put its own: each direction with its body and, when a set
-    found it too, the evidence it has now ("normals, set 2") in the candidates' sources."""
-    early = cache.pop(EARLY_KEY, None)
-    if not early:
+def _take_ahead(plan, cache: dict, ahead: dict | None) -> None:
+    """Put :func:`own_direction_jobs`' answer where :func:`_direction_jobs` would put its
+    own: each direction with its body and, when a set found it too, the evidence it has now
+    ("normals, set 2") in the candidates' sources."""
+    if not ahead:
         return
     for bi, (body, dirs) in enumerate(plan):
         for dd in dirs or ():
             key = _direction_key(bi, dd)
-            if key in cache or key not in early:
+            if key in cache or key not in ahead:
                 continue
-            D, own = early[key]
+            D, own = ahead[key]
             if D.evidence != dd["source"]:
                 old, new = f"from {D.evidence}", f"from {dd['source']}"
                 for c in own:
@@ -1757,6 +1750,12 @@ def _direction_job(jobs, plan, sets, params, i: int):
     body = plan[bi][0]
     if what == "sets":
         return _set_candidates(body, sets) if params.set_features else []
+    return _direction_candidates(dd, body, params)
+
+
+def _direction_candidates(dd: dict, body, params: ComposeParams):
+    """``(_Direction, candidates)`` of one candidate direction ``dd`` of ``body``: its layers,
+    their extrusions and holes, and its revolutions."""
     D = _Direction(0, dd["d"], body, params, dd["source"])
     D.build_layers()
     own = D.candidates()

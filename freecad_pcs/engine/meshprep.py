@@ -142,6 +142,11 @@ def load_mesh_arrays(path: str) -> tuple[np.ndarray, np.ndarray]:
         raise MeshError(f"mesh file is empty: {path}")
     try:
         loaded = trimesh.load(path, force="mesh", process=False)
+    except ImportError:
+        # garbage that is no binary STL sends trimesh to its text decoder, whose optional
+        # module need not be installed: the file's fault, not a missing package
+        raise MeshError(f"cannot read {path} as a mesh: not a valid {ext[1:].upper()} "
+                        f"file") from None
     except Exception as exc:  # trimesh raises many types for garbage input
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise MeshError(f"cannot read {path} as a mesh: {msg}") from None

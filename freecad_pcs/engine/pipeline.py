@@ -382,16 +382,13 @@ def _compose(result, model, raw, params, clock) -> None:
     cp = params.compose_params
     residual: list = []
     cache: dict = {}  # bodies and directions, shared by the rounds
+    ahead = None
     if clock.early is not None:
         early, clock.early = clock.early, None
-        got = early.result(clock.cancel)
-        if got is not None:
-            from freecad_pcs.engine.compose import EARLY_KEY
-
-            cache[EARLY_KEY] = got
+        ahead = early.result(clock.cancel)
     try:
         best = compose(v, f, result.sets, cp, cancel=clock.cancel, residual=residual,
-                       cache=cache, workers=params.workers)
+                       cache=cache, workers=params.workers, ahead=ahead)
     except Cancelled:
         raise
     except Exception as exc:  # noqa: BLE001 - the sections and sets stay; the sets can be built

@@ -627,10 +627,10 @@ def test_own_directions_computed_ahead_give_the_same_model():
         computed.append(self.evidence)
         return real(self)
 
-    cache = {compose.EARLY_KEY: ahead}
+    cache = {}
     compose._Direction.build_layers = counting
     try:
-        got = compose.compose(v, f, sets, p, cache=cache)
+        got = compose.compose(v, f, sets, p, cache=cache, ahead=ahead)
     finally:
         compose._Direction.build_layers = real
     assert computed == []  # every direction came from ahead (the set's is the plate's normal)

@@ -107,7 +107,7 @@ def _without_seconds(r):
     return {k: val for k, val in r.items() if k != "seconds"}
 
 
-def test_agreement_with_the_mesh_side_made_before_gives_the_same_figures():
+def test_agreement_with_the_mesh_side_made_before_gives_the_same_figures(monkeypatch):
     # the mesh's half made before the model exists (the headless runner's freecadcmd, while
     # the engine runs): the same figures whether the model lies within the mesh's box (its
     # grid and occupancy used) or not (counted again), and a side of other arrays is ignored
@@ -117,9 +117,19 @@ def test_agreement_with_the_mesh_side_made_before_gives_the_same_figures():
     inner.apply_translation(0.5 * (v.max(axis=0) + v.min(axis=0)))
     sv, sf = model_soup()
     assert np.any(sv.min(axis=0) < v.min(axis=0)) or np.any(sv.max(axis=0) > v.max(axis=0))
-    for mv_, mf_ in ((inner.vertices, inner.faces), (sv, sf)):
+    counted = []
+    real = occupancy._mesh_inside
+
+    def counting(*args):
+        counted.append(1)
+        return real(*args)
+
+    monkeypatch.setattr(occupancy, "_mesh_inside", counting)
+    for mv_, mf_, recount in ((inner.vertices, inner.faces, 0), (sv, sf, 1)):
         plain = occupancy.agreement(v, f, mv_, mf_)
+        counted.clear()
         made = occupancy.agreement(v, f, mv_, mf_, mesh_side=side)
+        assert len(counted) == recount  # the mesh's occupancy kept only on its own grid
         assert _without_seconds(plain) == _without_seconds(made)
         assert plain["unexplained_faces"]  # the nearest-sample lookup was used
     assert side.holds(v, f, 1_000_000, 20_000)

@@ -396,6 +396,9 @@ def test_cli_analyze(tmp_path, sample_cache):
     (b"v 0 0 0\nv 1 0 0\nv nan 0 0\nf 1 2 3\n", ".obj", "NaN"),
     (b"v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n", ".obj", "degenerate"),
     (b"x", ".txt", "unsupported"),
+    # random bytes: no binary STL (the triangle count does not fit), nor text
+    (bytes(np.random.default_rng(5).integers(0, 256, 3000, dtype=np.uint8)), ".stl",
+     "cannot read .* as a mesh"),
 ])
 def test_cli_bad_input_exit_2_one_line(tmp_path, content, suffix, msg):
     import re
@@ -493,13 +496,13 @@ def test_compose_work_ahead_gives_the_same_result(sample_cache, monkeypatch):
 
     mesh = sample_cache("tee").mesh
     taken = []
-    real = compose._take_early
+    real = compose._take_ahead
 
-    def recording(plan, cache):
-        taken.append(len(cache.get(compose.EARLY_KEY) or {}))
-        return real(plan, cache)
+    def recording(plan, cache, ahead):
+        taken.append(len(ahead or {}))
+        return real(plan, cache, ahead)
 
-    monkeypatch.setattr(compose, "_take_early", recording)
+    monkeypatch.setattr(compose, "_take_ahead", recording)
     ahead, _ = analyze_mesh(mesh, AnalysisParams(n_seeds=150, workers=2))
     assert taken and taken[0] >= 1
     monkeypatch.setattr(pipeline, "EARLY_MAX_FACES", 0)
